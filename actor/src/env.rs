@@ -1,0 +1,462 @@
+//! One environment: a scenario with its crowd, the robot, its laser and its observation, stepped
+//! one control step at a time. An episode is a pure function of its seed and the commands.
+//!
+//! A step: the robot and the pedestrians advance together in `pedestrians.substeps` sub-steps
+//! (collisions are checked after each), the laser scans, the observation shifts in the new
+//! scan, and the reward and the episode's statistics are updated. Nothing is allocated per step.
+
+use crate::crowd::{Body, Crowd};
+use crate::geometry::{Vec2, rotate};
+use crate::laser::{Disc, Laser};
+use crate::reward::{StepEvents, reward};
+use crate::robot::{Command, Robot};
+use crate::scenario::Scenario;
+use throng_shared::config::{Config, EpisodeConfig, RewardConfig};
+use throng_shared::seed::{Rng, mix64};
+use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM};
+
+/// A robot moving toward a person slower than this (m/s) when they touch was struck by them.
+const STRUCK_SPEED: f64 = 0.05;
+
+/// What one step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    /// The step's reward.
+    pub reward: f64,
+    /// How the episode ended, if it did in this step.
+    pub outcome: Option<Outcome>,
+}
+
+impl StepResult {
+    /// Whether the next observation is terminal (no bootstrapping): arrival or a collision.
+    pub fn terminal(&self) -> bool {
+        self.outcome.is_some_and(|o| o != Outcome::Timeout)
+    }
+}
+
+/// Statistics of the current (or just finished) episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeSummary {
+    /// Control steps taken.
+    pub steps: u32,
+    /// Sum of rewards.
+    pub total_reward: f64,
+    /// Metres travelled by the robot.
+    pub path_length: f64,
+    /// Smallest edge-to-edge gap to a person (infinite with nobody around).
+    pub min_gap: f64,
+    /// Steps with a person within the discomfort distance.
+    pub discomfort_steps: u32,
+    /// The ending, once there is one.
+    pub outcome: Option<Outcome>,
+    /// Pedestrians in the episode.
+    pub pedestrians: u32,
+}
+
+/// One simulated environment.
+#[derive(Debug, Clone)]
+pub struct Env {
+    episode: EpisodeConfig,
+    reward: RewardConfig,
+    substeps: u32,
+    max_steps: u32,
+    robot_visible: bool,
+    scenario: Scenario,
+    crowd: Crowd,
+    robot: Robot,
+    goal: Vec2,
+    laser: Laser,
+    pedestrians: usize,
+    goal_tolerance_ped: f64,
+    rng: Rng,
+    seed: u64,
+    observation: Observation,
+    scan: [f32; MAX_BEAMS],
+    discs: Vec<Disc>,
+    near: Vec<u32>,
+    distance: f64,
+    summary: EpisodeSummary,
+}
+
+impl Env {
+    /// An environment of `config`; call [`Env::reset`] before stepping.
+    pub fn new(config: &Config) -> Self {
+        let scenario = Scenario::new(config);
+        let pedestrians = config.scenario.pedestrians;
+        let episode = config.episode.clone();
+        let max_steps = (episode.max_time / episode.step_time).round() as u32;
+        Self {
+            reward: config.reward.clone(),
+            substeps: config.pedestrians.substeps,
+            max_steps,
+            robot_visible: config.scenario.robot_visible,
+            crowd: Crowd::new(&config.pedestrians),
+            robot: Robot::new(&config.robot, Vec2::zeros(), 0.0),
+            goal: Vec2::zeros(),
+            laser: Laser::new(&config.laser),
+            pedestrians,
+            goal_tolerance_ped: config.pedestrians.goal_tolerance,
+            rng: Rng::new(0),
+            seed: 0,
+            observation: Observation {
+                scans: [[0; MAX_BEAMS]; FRAMES],
+                scan_ids: [0; FRAMES],
+                state: [0.0; STATE_DIM],
+            },
+            scan: [0.0; MAX_BEAMS],
+            discs: Vec::with_capacity(pedestrians + 1),
+            near: Vec::new(),
+            distance: 0.0,
+            summary: EpisodeSummary {
+                steps: 0,
+                total_reward: 0.0,
+                path_length: 0.0,
+                min_gap: f64::INFINITY,
+                discomfort_steps: 0,
+                outcome: None,
+                pedestrians: 0,
+            },
+            episode,
+            scenario,
+        }
+    }
+
+    /// Sets the crowd size of the following episodes (the curriculum).
+    pub fn set_pedestrians(&mut self, n: usize) {
+        self.pedestrians = n;
+    }
+
+    /// Starts the episode of `seed` and returns its first observation.
+    pub fn reset(&mut self, seed: u64) -> &Observation {
+        self.seed = seed;
+        self.rng = Rng::new(seed);
+        let layout = self.scenario.spawn(&mut self.rng, self.pedestrians, &mut self.crowd);
+        self.robot = Robot::new(self.robot.limits(), layout.start, layout.heading);
+        self.goal = layout.goal;
+        self.distance = (self.goal - self.robot.position).norm();
+        self.summary = EpisodeSummary {
+            steps: 0,
+            total_reward: 0.0,
+            path_length: 0.0,
+            min_gap: self.min_gap(),
+            discomfort_steps: 0,
+            outcome: None,
+            pedestrians: self.crowd.len() as u32,
+        };
+        self.scan_into_newest_frame();
+        let newest = self.observation.scans[FRAMES - 1];
+        let id = self.observation.scan_ids[FRAMES - 1];
+        for f in 0..FRAMES - 1 {
+            self.observation.scans[f] = newest;
+            self.observation.scan_ids[f] = id;
+        }
+        self.write_state();
+        &self.observation
+    }
+
+    /// Advances one control step under `command`. Must not be called after the episode ended.
+    pub fn step(&mut self, command: Command) -> StepResult {
+        debug_assert!(self.summary.outcome.is_none(), "step after the episode ended");
+        let dt = self.episode.step_time / f64::from(self.substeps);
+        let before = self.robot.position;
+        let mut outcome = None;
+        for _ in 0..self.substeps {
+            self.robot.step(command, dt);
+            let body = self.robot_visible.then(|| Body {
+                position: self.robot.position,
+                velocity: self.robot.world_velocity(),
+                radius: self.robot.radius(),
+            });
+            self.crowd.step(dt, body, self.scenario.map());
+            self.retarget_pedestrians();
+            outcome = self.collision();
+            if outcome.is_some() {
+                break;
+            }
+        }
+        self.summary.steps += 1;
+        let distance = (self.goal - self.robot.position).norm();
+        if outcome.is_none() && distance <= self.episode.goal_tolerance {
+            outcome = Some(Outcome::Success);
+        }
+        if outcome.is_none() && self.summary.steps >= self.max_steps {
+            outcome = Some(Outcome::Timeout);
+        }
+        let min_gap = self.min_gap();
+        let r = reward(
+            &self.reward,
+            &StepEvents {
+                progress: self.distance - distance,
+                min_gap,
+                outcome,
+            },
+        );
+        self.distance = distance;
+
+        let s = &mut self.summary;
+        s.total_reward += r;
+        s.path_length += (self.robot.position - before).norm();
+        s.min_gap = s.min_gap.min(min_gap);
+        if min_gap < self.reward.discomfort_distance {
+            s.discomfort_steps += 1;
+        }
+        s.outcome = outcome;
+
+        self.observation.scans.copy_within(1.., 0);
+        self.observation.scan_ids.copy_within(1.., 0);
+        self.scan_into_newest_frame();
+        self.write_state();
+        StepResult { reward: r, outcome }
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> &Observation {
+        &self.observation
+    }
+
+    /// The current episode's statistics.
+    pub fn summary(&self) -> &EpisodeSummary {
+        &self.summary
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The pedestrians.
+    pub fn crowd(&self) -> &Crowd {
+        &self.crowd
+    }
+
+    /// The waypoint.
+    pub fn goal(&self) -> Vec2 {
+        self.goal
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The laser.
+    pub fn laser(&self) -> &Laser {
+        &self.laser
+    }
+
+    /// The latest scan in metres (one value per beam).
+    pub fn scan(&self) -> &[f32] {
+        &self.scan[..self.laser.beams()]
+    }
+
+    /// Pedestrians that reached their goal walk on to their next one.
+    fn retarget_pedestrians(&mut self) {
+        for i in 0..self.crowd.len() {
+            if (self.crowd.goal[i] - self.crowd.position[i]).norm() < self.goal_tolerance_ped {
+                self.crowd.goal[i] = self.scenario.next_goal(self.crowd.goal[i], &mut self.rng);
+            }
+        }
+    }
+
+    /// The collision the robot is in, if any: a wall first, then the first person touched.
+    fn collision(&mut self) -> Option<Outcome> {
+        let p = self.robot.position;
+        let r = self.robot.radius();
+        let map = self.scenario.map();
+        map.near(p, r, &mut self.near);
+        if map.nearest(p, &self.near).is_some_and(|(d, _)| d < r) {
+            return Some(Outcome::WallCollision);
+        }
+        let contact = r + self.crowd.radius();
+        let velocity = self.robot.world_velocity();
+        self.crowd.position.iter().find_map(|q| {
+            let d = q - p;
+            let dist = d.norm();
+            (dist < contact).then(|| {
+                let toward = if dist > 1e-12 { velocity.dot(&(d / dist)) } else { 0.0 };
+                if toward > STRUCK_SPEED {
+                    Outcome::PersonCollision
+                } else {
+                    Outcome::StruckFromBehind
+                }
+            })
+        })
+    }
+
+    /// Edge-to-edge gap between the robot and the nearest person.
+    fn min_gap(&self) -> f64 {
+        let contact = self.robot.radius() + self.crowd.radius();
+        self.crowd
+            .position
+            .iter()
+            .map(|q| (q - self.robot.position).norm() - contact)
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn scan_into_newest_frame(&mut self) {
+        self.discs.clear();
+        let radius = self.crowd.radius();
+        self.discs
+            .extend(self.crowd.position.iter().map(|&center| Disc { center, radius }));
+        self.laser.scan(
+            self.robot.position,
+            self.robot.heading,
+            &self.discs,
+            self.scenario.map(),
+            &mut self.near,
+            &mut self.rng,
+            &mut self.scan,
+        );
+        let frame = &mut self.observation.scans[FRAMES - 1];
+        for (mm, &r) in frame.iter_mut().zip(&self.scan[..self.laser.beams()]) {
+            // Ranges are within [0, max_range] and max_range < 65.5 m (validated).
+            *mm = (r * 1000.0).round() as u16;
+        }
+        self.observation.scan_ids[FRAMES - 1] =
+            mix64(self.seed ^ u64::from(self.summary.steps).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    }
+
+    fn write_state(&mut self) {
+        let limits = self.robot.limits();
+        let to_goal = rotate(self.goal - self.robot.position, -self.robot.heading);
+        let distance = to_goal.norm();
+        let (cos, sin) = if distance > 1e-9 {
+            (to_goal.x / distance, to_goal.y / distance)
+        } else {
+            (1.0, 0.0)
+        };
+        let v = self.robot.velocity;
+        let turn = if limits.max_turn_rate > 0.0 {
+            v.omega / limits.max_turn_rate
+        } else {
+            0.0
+        };
+        self.observation.state = [
+            (distance / self.laser.max_range()) as f32,
+            cos as f32,
+            sin as f32,
+            (v.vx / limits.max_speed) as f32,
+            (v.vy / limits.max_speed) as f32,
+            turn as f32,
+        ];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(env: &mut Env, seed: u64, command: Command, steps: usize) -> Vec<(Observation, StepResult)> {
+        env.reset(seed);
+        let mut trace = Vec::new();
+        for _ in 0..steps {
+            let result = env.step(command);
+            trace.push((*env.observation(), result));
+            if result.outcome.is_some() {
+                break;
+            }
+        }
+        trace
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_episode_and_another_seed_another() {
+        let config = Config::default();
+        let mut env = Env::new(&config);
+        let forward = Command { vx: 0.8, vy: 0.1, omega: 0.0 };
+        let a = run(&mut env, 5, forward, 200);
+        let b = run(&mut env, 5, forward, 200);
+        let c = run(&mut env, 6, forward, 200);
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+    }
+
+    #[test]
+    fn driving_straight_at_the_goal_arrives_and_earns_the_arrival_reward() {
+        let config = Config::from_toml("[scenario]\npedestrians = 0\n", "t").unwrap();
+        let mut env = Env::new(&config);
+        env.reset(1);
+        let mut last = None;
+        for _ in 0..1000 {
+            let to_goal = rotate(env.goal() - env.robot().position, -env.robot().heading);
+            let v = to_goal.normalize() * config.robot.max_speed.min(to_goal.norm() / 0.1);
+            let result = env.step(Command { vx: v.x, vy: v.y, omega: 0.0 });
+            if result.outcome.is_some() {
+                last = Some(result);
+                break;
+            }
+        }
+        let last = last.expect("episode ended");
+        assert_eq!(last.outcome, Some(Outcome::Success));
+        assert!(last.reward > config.reward.arrival * 0.9);
+        let s = env.summary();
+        // Progress paid about the start distance in total.
+        let expected = config.reward.arrival
+            + config.reward.progress * (s.path_length - config.episode.goal_tolerance)
+            + config.reward.time_penalty * f64::from(s.steps);
+        assert!((s.total_reward - expected).abs() < 0.3, "{} vs {expected}", s.total_reward);
+    }
+
+    #[test]
+    fn driving_into_the_wall_ends_in_a_wall_collision() {
+        let config = Config::from_toml("[scenario]\npedestrians = 0\n", "t").unwrap();
+        let mut env = Env::new(&config);
+        let left = Command { vx: 0.0, vy: 1.2, omega: 0.0 };
+        let trace = run(&mut env, 2, left, 100);
+        let (_, last) = trace.last().unwrap();
+        assert_eq!(last.outcome, Some(Outcome::WallCollision));
+        assert!(last.reward <= config.reward.wall_collision);
+        assert!(last.terminal());
+    }
+
+    #[test]
+    fn standing_still_in_a_crowd_gets_struck_from_behind_or_times_out() {
+        let config = Config::default();
+        let mut env = Env::new(&config);
+        let mut outcomes = std::collections::HashSet::new();
+        for seed in 0..20 {
+            let trace = run(&mut env, seed, Command::default(), 1000);
+            outcomes.insert(trace.last().unwrap().1.outcome.unwrap());
+        }
+        // A robot that never moves is never at fault.
+        assert!(!outcomes.contains(&Outcome::PersonCollision), "{outcomes:?}");
+        assert!(!outcomes.contains(&Outcome::WallCollision), "{outcomes:?}");
+        assert!(!outcomes.contains(&Outcome::Success), "{outcomes:?}");
+    }
+
+    #[test]
+    fn no_pedestrian_leaves_the_hallway_in_10000_steps() {
+        let config = Config::default();
+        let mut env = Env::new(&config);
+        env.reset(3);
+        let h = &config.scenario.hallway;
+        let r = config.pedestrians.radius;
+        // The robot stays home (invisible would be easier; visible is the default).
+        for step in 0..10_000 {
+            if env.step(Command::default()).outcome.is_some() {
+                env.reset(3 + step);
+            }
+            for p in &env.crowd().position {
+                assert!(p.x >= r - 1e-6 && p.x <= h.length - r + 1e-6, "x {p}");
+                assert!(p.y.abs() <= h.width / 2.0 - r + 1e-6, "y {p}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_observation_stacks_the_last_scans() {
+        let config = Config::default();
+        let mut env = Env::new(&config);
+        let first = *env.reset(4);
+        assert!(first.scans.iter().all(|f| *f == first.scans[0]));
+        assert!(first.scan_ids.iter().all(|&id| id == first.scan_ids[0]));
+        env.step(Command { vx: 1.0, vy: 0.0, omega: 0.0 });
+        let second = *env.observation();
+        assert_eq!(second.scans[0], first.scans[2]);
+        assert_eq!(second.scans[1], first.scans[2]);
+        assert_eq!(second.scan_ids[1], first.scan_ids[2]);
+        assert_ne!(second.scan_ids[2], first.scan_ids[2]);
+        // Goal straight ahead-ish, distance normalised by the laser range.
+        assert!(second.state[0] > 1.0 && second.state[1] > 0.9);
+    }
+}

@@ -1,0 +1,323 @@
+//! Scenarios: the static geometry, where the robot starts and where its waypoint is, where
+//! pedestrians appear and where they walk.
+//!
+//! - `hallway`: a closed L × W corridor; people walk toward the far end and, on reaching it,
+//!   turn to walk back; the robot starts near the left end with its waypoint further along.
+//! - `circle_crossing`: CrowdNav's test, people on a circle each crossing to the opposite point
+//!   (and back); the robot crosses from (0, −R) to (0, R). No walls unless drawn.
+//! - `custom`: the geometry of `scenario.segments` / `scenario.polygons`, the robot's start and
+//!   waypoint from the config, people walking between the configured waypoints.
+
+use crate::crowd::Crowd;
+use crate::geometry::{Segment, StaticMap, Vec2, polygon_segments};
+use throng_shared::config::{Config, PedestrianConfig, ScenarioConfig, ScenarioKind};
+use throng_shared::seed::Rng;
+
+/// Where the robot starts and where it must go in one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    /// The robot's start.
+    pub start: Vec2,
+    /// The robot's initial heading (toward the waypoint).
+    pub heading: f64,
+    /// The waypoint.
+    pub goal: Vec2,
+}
+
+/// A scenario built from the configuration.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    config: ScenarioConfig,
+    pedestrian: PedestrianConfig,
+    robot_radius: f64,
+    map: StaticMap,
+    /// Closed shapes nobody may spawn inside (pillars and polygons).
+    solids: Vec<Vec<[f64; 2]>>,
+}
+
+/// Attempts to place one pedestrian before accepting an overlapping spot.
+const PLACEMENT_ATTEMPTS: usize = 500;
+/// Gap kept between pedestrians (and from walls) at spawn.
+const SPAWN_GAP: f64 = 0.1;
+
+impl Scenario {
+    /// The scenario of `config.scenario`.
+    pub fn new(config: &Config) -> Self {
+        let s = &config.scenario;
+        let mut segments = Vec::new();
+        let mut solids: Vec<Vec<[f64; 2]>> = s.polygons.clone();
+        if s.name == ScenarioKind::Hallway {
+            let (l, w) = (s.hallway.length, s.hallway.width / 2.0);
+            segments.push(Segment::new(0.0, -w, l, -w));
+            segments.push(Segment::new(0.0, w, l, w));
+            segments.push(Segment::new(0.0, -w, 0.0, w));
+            segments.push(Segment::new(l, -w, l, w));
+            for &[x, y, h] in &s.hallway.pillars {
+                solids.push(vec![[x - h, y - h], [x + h, y - h], [x + h, y + h], [x - h, y + h]]);
+            }
+        }
+        for &[x0, y0, x1, y1] in &s.segments {
+            segments.push(Segment::new(x0, y0, x1, y1));
+        }
+        for solid in &solids {
+            segments.extend(polygon_segments(solid));
+        }
+        Self {
+            config: s.clone(),
+            pedestrian: config.pedestrians.clone(),
+            robot_radius: config.robot.radius,
+            map: StaticMap::new(segments),
+            solids,
+        }
+    }
+
+    /// The static geometry.
+    pub fn map(&self) -> &StaticMap {
+        &self.map
+    }
+
+    /// Which scenario this is.
+    pub fn kind(&self) -> ScenarioKind {
+        self.config.name
+    }
+
+    /// A box holding everything of interest: (min corner, max corner).
+    pub fn bounds(&self) -> (Vec2, Vec2) {
+        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = -lo;
+        let mut include = |p: Vec2| {
+            lo = lo.inf(&p);
+            hi = hi.sup(&p);
+        };
+        for s in self.map.segments() {
+            include(s.a);
+            include(s.b);
+        }
+        match self.config.name {
+            ScenarioKind::Hallway => {}
+            ScenarioKind::CircleCrossing => {
+                let r = self.config.circle_crossing.radius + self.config.circle_crossing.jitter + 1.0;
+                include(Vec2::new(-r, -r));
+                include(Vec2::new(r, r));
+            }
+            ScenarioKind::Custom => {
+                let c = &self.config.custom;
+                for p in c.waypoints.iter().chain([&c.robot_start, &c.robot_goal]) {
+                    include(Vec2::new(p[0], p[1]));
+                }
+            }
+        }
+        if self.config.name == ScenarioKind::Custom {
+            let margin = Vec2::new(1.0, 1.0);
+            return (lo - margin, hi + margin);
+        }
+        (lo, hi)
+    }
+
+    /// Lays out one episode: the robot's start and waypoint, and `pedestrians` people (into
+    /// `crowd`, which is cleared first).
+    pub fn spawn(&self, rng: &mut Rng, pedestrians: usize, crowd: &mut Crowd) -> Layout {
+        crowd.clear();
+        let layout = self.robot_layout(rng);
+        for _ in 0..pedestrians {
+            let (position, goal) = self.place_pedestrian(rng, crowd, &layout);
+            let p = &self.pedestrian;
+            let speed = (p.speed_mean + p.speed_std * rng.normal()).clamp(p.speed_min, p.speed_max);
+            crowd.push(position, goal, speed);
+        }
+        layout
+    }
+
+    fn robot_layout(&self, rng: &mut Rng) -> Layout {
+        let (start, goal) = match self.config.name {
+            ScenarioKind::Hallway => {
+                let h = &self.config.hallway;
+                let lat = h.lateral_offset_max;
+                let start = Vec2::new(h.start_margin, rng.range(-lat, lat));
+                let along = rng.range(h.goal_distance_min, h.goal_distance_max);
+                (start, Vec2::new(h.start_margin + along, rng.range(-lat, lat)))
+            }
+            ScenarioKind::CircleCrossing => {
+                let r = self.config.circle_crossing.radius;
+                (Vec2::new(0.0, -r), Vec2::new(0.0, r))
+            }
+            ScenarioKind::Custom => {
+                let c = &self.config.custom;
+                let j = c.jitter;
+                let start = Vec2::new(c.robot_start[0] + rng.range(-j, j), c.robot_start[1] + rng.range(-j, j));
+                let goal = Vec2::new(c.robot_goal[0] + rng.range(-j, j), c.robot_goal[1] + rng.range(-j, j));
+                (start, goal)
+            }
+        };
+        let to_goal = goal - start;
+        Layout {
+            start,
+            heading: to_goal.y.atan2(to_goal.x),
+            goal,
+        }
+    }
+
+    /// A free spot for one more pedestrian, and its first goal.
+    fn place_pedestrian(&self, rng: &mut Rng, crowd: &Crowd, layout: &Layout) -> (Vec2, Vec2) {
+        let r = self.pedestrian.radius;
+        let keep_from_robot = r + self.robot_radius + 1.0;
+        let mut candidate = (Vec2::zeros(), Vec2::zeros());
+        for _ in 0..PLACEMENT_ATTEMPTS {
+            candidate = self.candidate(rng);
+            let p = candidate.0;
+            let free = crowd
+                .position
+                .iter()
+                .all(|q| (p - q).norm() >= 2.0 * r + SPAWN_GAP)
+                && (p - layout.start).norm() >= keep_from_robot
+                && (p - layout.goal).norm() >= r + self.robot_radius + SPAWN_GAP
+                && self.is_free(p, r + SPAWN_GAP);
+            if free {
+                return candidate;
+            }
+        }
+        // Validation keeps crowds well below jamming density, so this is only reached for a
+        // custom scenario drawn too tight; the last candidate is used rather than failing the
+        // episode.
+        candidate
+    }
+
+    fn candidate(&self, rng: &mut Rng) -> (Vec2, Vec2) {
+        match self.config.name {
+            ScenarioKind::Hallway => {
+                let h = &self.config.hallway;
+                let margin = self.pedestrian.radius + SPAWN_GAP;
+                let w = h.width / 2.0 - margin;
+                let p = Vec2::new(rng.range(margin, h.length - margin), rng.range(-w, w));
+                let heading_right = rng.chance(0.5);
+                (p, self.hallway_goal(heading_right, rng))
+            }
+            ScenarioKind::CircleCrossing => {
+                let c = &self.config.circle_crossing;
+                let angle = rng.range(0.0, std::f64::consts::TAU);
+                let base = Vec2::new(angle.cos(), angle.sin()) * c.radius;
+                let j = c.jitter;
+                let p = base + Vec2::new(rng.range(-j, j), rng.range(-j, j));
+                let goal = -base + Vec2::new(rng.range(-j, j), rng.range(-j, j));
+                (p, goal)
+            }
+            ScenarioKind::Custom => {
+                let w = &self.config.custom.waypoints;
+                let from = rng.below(w.len() as u64) as usize;
+                let mut to = rng.below(w.len() as u64 - 1) as usize;
+                if to >= from {
+                    to += 1;
+                }
+                let j = self.config.custom.jitter;
+                let p = Vec2::new(w[from][0] + rng.range(-j, j), w[from][1] + rng.range(-j, j));
+                (p, Vec2::new(w[to][0], w[to][1]))
+            }
+        }
+    }
+
+    fn hallway_goal(&self, heading_right: bool, rng: &mut Rng) -> Vec2 {
+        let h = &self.config.hallway;
+        let margin = self.pedestrian.radius + SPAWN_GAP;
+        let w = h.width / 2.0 - margin;
+        let x = if heading_right { h.length - margin } else { margin };
+        Vec2::new(x, rng.range(-w, w))
+    }
+
+    /// The next goal of a pedestrian that reached `goal`.
+    pub fn next_goal(&self, goal: Vec2, rng: &mut Rng) -> Vec2 {
+        match self.config.name {
+            ScenarioKind::Hallway => self.hallway_goal(goal.x < self.config.hallway.length / 2.0, rng),
+            ScenarioKind::CircleCrossing => {
+                let j = self.config.circle_crossing.jitter;
+                -goal + Vec2::new(rng.range(-j, j), rng.range(-j, j))
+            }
+            ScenarioKind::Custom => {
+                let w = &self.config.custom.waypoints;
+                let current = w
+                    .iter()
+                    .position(|p| (Vec2::new(p[0], p[1]) - goal).norm() < 1e-9)
+                    .unwrap_or(0);
+                let mut next = rng.below(w.len() as u64 - 1) as usize;
+                if next >= current {
+                    next += 1;
+                }
+                Vec2::new(w[next][0], w[next][1])
+            }
+        }
+    }
+
+    /// Whether a disc of `radius` at `p` clears every wall and lies outside every solid.
+    pub fn is_free(&self, p: Vec2, radius: f64) -> bool {
+        let clear_of_walls = self
+            .map
+            .segments()
+            .iter()
+            .all(|s| (p - s.closest_point(p)).norm() >= radius);
+        clear_of_walls && !self.solids.iter().any(|poly| contains(poly, p))
+    }
+}
+
+/// Whether the closed polygon `poly` contains `p` (even–odd rule).
+fn contains(poly: &[[f64; 2]], p: Vec2) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for i in 0..n {
+        let [xi, yi] = poly[i];
+        let [xj, yj] = poly[(i + n - 1) % n];
+        if (yi > p.y) != (yj > p.y) && p.x < (xj - xi) * (p.y - yi) / (yj - yi) + xi {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hallway_spawns_everyone_inside_apart_and_away_from_the_robot() {
+        let config = Config::default();
+        let scenario = Scenario::new(&config);
+        let mut crowd = Crowd::new(&config.pedestrians);
+        for seed in 0..50 {
+            let layout = scenario.spawn(&mut Rng::new(seed), 10, &mut crowd);
+            assert_eq!(crowd.len(), 10);
+            let h = &config.scenario.hallway;
+            assert!(layout.goal.x - layout.start.x >= h.goal_distance_min);
+            for (i, p) in crowd.position.iter().enumerate() {
+                assert!(scenario.is_free(*p, config.pedestrians.radius));
+                assert!((p - layout.start).norm() > 1.0);
+                for q in &crowd.position[..i] {
+                    assert!((p - q).norm() >= 2.0 * config.pedestrians.radius);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pillars_are_solid() {
+        let config = Config::from_toml("[scenario.hallway]\npillars = [[10.0, 0.0, 0.5]]\n", "t").unwrap();
+        let scenario = Scenario::new(&config);
+        assert_eq!(scenario.map().segments().len(), 8);
+        assert!(!scenario.is_free(Vec2::new(10.0, 0.0), 0.01));
+        assert!(scenario.is_free(Vec2::new(12.0, 0.0), 0.3));
+    }
+
+    #[test]
+    fn circle_crossing_goals_are_opposite() {
+        let config = Config::from_toml(
+            "[scenario]\nname = \"circle_crossing\"\npedestrians = 5\n[scenario.circle_crossing]\njitter = 0.0\n",
+            "t",
+        )
+        .unwrap();
+        let scenario = Scenario::new(&config);
+        let mut crowd = Crowd::new(&config.pedestrians);
+        let layout = scenario.spawn(&mut Rng::new(1), 5, &mut crowd);
+        assert_eq!(layout.start, Vec2::new(0.0, -4.0));
+        for (p, g) in crowd.position.iter().zip(&crowd.goal) {
+            assert!((p + g).norm() < 1e-9);
+            assert!((p.norm() - 4.0).abs() < 1e-9);
+        }
+    }
+}

@@ -1,0 +1,26 @@
+//! throng-shared: what throng's processes must agree on.
+//!
+//! - [`wire`]: the `#[repr(C)]` types that travel through shared memory — [`Transition`]
+//!   batches, the [`WeightsHeader`], [`EpisodeStats`], sample requests and responses.
+//! - [`services`]: each iceoryx2 service declared once (name, payload, settings) inside a
+//!   run's [`RunNamespace`].
+//! - [`config`]: the run [`Config`], its embedded defaults and its validation.
+//! - [`network`]: the burn networks the learner trains and the actors run.
+//! - [`weights`]: a network's parameters as a flat `[f32]` with layout id and checksum.
+//! - [`seed`]: seed derivation from the run seed and the [`Rng`] every process uses.
+//! - [`checksum`]: the checksum of weights, checkpoints and snapshots.
+#![deny(missing_docs)]
+
+pub mod checksum;
+pub mod config;
+pub mod network;
+pub mod seed;
+pub mod services;
+pub mod weights;
+pub mod wire;
+
+pub use config::{Algorithm, Config, ConfigError};
+pub use network::{CriticNetwork, NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
+pub use seed::{Rng, Stream};
+pub use services::{Ipc, RunNamespace, ServiceError};
+pub use wire::{EpisodeStats, Observation, Outcome, Transition, TransitionBatch, WeightsHeader};

@@ -1,0 +1,472 @@
+//! The networks, as burn modules: the learner trains them, the actors run them for inference.
+//!
+//! Every network starts with the same trunk: 1D convolutions over the laser beams with the
+//! stacked scans as channels, flattened. The goal/velocity state joins the trunk's features
+//! before the dense layers (and, for the DDPG critic, the action joins there too).
+//!
+//! A convolution here is written as `unfold` (im2col) followed by a `Linear` over each window,
+//! channels last (`[batch, positions, channels]`). It computes exactly what `Conv1d` does (a
+//! test checks it against burn's `Conv1d`), but burn 0.22's flex backend has no conv1d backward
+//! of its own and its generic fallback costs 6–7 forwards; unfold + matmul trains about twice
+//! as fast on these small networks (../shared/API-NOTES.md).
+
+use burn::module::{Module, ModuleMapper, Param};
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::activation::{relu, tanh};
+
+use crate::config::{Algorithm, Config};
+use crate::seed::Rng;
+use crate::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
+
+/// The shape of a network, derived from the configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkSpec {
+    /// Beams per scan (the convolutions' input length).
+    pub beams: usize,
+    /// (output channels, kernel, stride) of each convolution.
+    pub conv: Vec<(usize, usize, usize)>,
+    /// Widths of the dense layers.
+    pub hidden: Vec<usize>,
+    /// Extra inputs joined with the state before the dense layers (the critic's action).
+    pub extra_inputs: usize,
+    /// Width of the output layer.
+    pub outputs: usize,
+    /// Value and advantage streams (DQN only).
+    pub dueling: bool,
+}
+
+impl NetworkSpec {
+    fn base(config: &Config, extra_inputs: usize, outputs: usize, dueling: bool) -> Self {
+        let n = &config.network;
+        Self {
+            beams: config.laser.beams(),
+            conv: n
+                .conv_channels
+                .iter()
+                .zip(&n.conv_kernels)
+                .zip(&n.conv_strides)
+                .map(|((&c, &k), &s)| (c, k, s))
+                .collect(),
+            hidden: n.hidden.clone(),
+            extra_inputs,
+            outputs,
+            dueling,
+        }
+    }
+
+    /// The DQN network: one Q-value per discrete command.
+    pub fn q_network(config: &Config) -> Self {
+        Self::base(config, 0, config.discrete_actions(), config.network.dueling)
+    }
+
+    /// The DDPG actor μ(s): one output per action component, in [-1, 1].
+    pub fn policy(config: &Config) -> Self {
+        Self::base(config, 0, config.continuous_action_dim(), false)
+    }
+
+    /// The DDPG critic Q(s, a).
+    pub fn critic(config: &Config) -> Self {
+        Self::base(config, config.continuous_action_dim(), 1, false)
+    }
+
+    /// The network the actors run: the Q-network for DQN, the policy for DDPG.
+    pub fn acting(config: &Config) -> Self {
+        match config.run.algorithm {
+            Algorithm::Dqn => Self::q_network(config),
+            Algorithm::Ddpg => Self::policy(config),
+        }
+    }
+
+    /// Length of the flattened trunk output.
+    pub fn trunk_features(&self) -> usize {
+        let mut length = self.beams;
+        let mut channels = FRAMES;
+        for &(c, k, s) in &self.conv {
+            length = (length - k) / s + 1;
+            channels = c;
+        }
+        length * channels
+    }
+}
+
+/// One 1D convolution as unfold + `Linear`, followed by ReLU. Channels last.
+#[derive(Module, Debug)]
+pub struct ConvLayer {
+    /// Weight `[in_channels * kernel, out_channels]`; row `c * kernel + j` holds what `Conv1d`
+    /// keeps at `[.., c, j]`.
+    pub linear: Linear,
+    kernel: usize,
+    stride: usize,
+}
+
+impl ConvLayer {
+    fn new(in_channels: usize, out_channels: usize, kernel: usize, stride: usize, device: &Device) -> Self {
+        Self {
+            linear: LinearConfig::new(in_channels * kernel, out_channels).init(device),
+            kernel,
+            stride,
+        }
+    }
+
+    /// `[batch, length, in_channels]` → `[batch, windows, out_channels]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let [batch, _, channels] = x.dims();
+        let windows: Tensor<4> = x.unfold(1, self.kernel, self.stride); // [B, W, C, k]
+        let positions = windows.dims()[1];
+        let columns = windows.reshape([batch, positions, channels * self.kernel]);
+        relu(self.linear.forward(columns))
+    }
+}
+
+/// The convolutional trunk over the stacked scans.
+#[derive(Module, Debug)]
+pub struct Trunk {
+    layers: Vec<ConvLayer>,
+}
+
+impl Trunk {
+    fn new(spec: &NetworkSpec, device: &Device) -> Self {
+        let mut channels = FRAMES;
+        let layers = spec
+            .conv
+            .iter()
+            .map(|&(c, k, s)| {
+                let layer = ConvLayer::new(channels, c, k, s, device);
+                channels = c;
+                layer
+            })
+            .collect();
+        Self { layers }
+    }
+
+    /// `[batch, beams, FRAMES]` → `[batch, features]`.
+    pub fn forward(&self, scans: Tensor<3>) -> Tensor<2> {
+        let mut x = scans;
+        for layer in &self.layers {
+            x = layer.forward(x);
+        }
+        let [batch, positions, channels] = x.dims();
+        x.reshape([batch, positions * channels])
+    }
+}
+
+/// Dense ReLU layers.
+#[derive(Module, Debug)]
+pub struct Dense {
+    layers: Vec<Linear>,
+}
+
+impl Dense {
+    fn new(inputs: usize, widths: &[usize], device: &Device) -> Self {
+        let mut width = inputs;
+        let layers = widths
+            .iter()
+            .map(|&w| {
+                let layer = LinearConfig::new(width, w).init(device);
+                width = w;
+                layer
+            })
+            .collect();
+        Self { layers }
+    }
+
+    fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
+        for layer in &self.layers {
+            x = relu(layer.forward(x));
+        }
+        x
+    }
+}
+
+fn last_width(spec: &NetworkSpec) -> usize {
+    spec.hidden
+        .last()
+        .copied()
+        .unwrap_or(spec.trunk_features() + STATE_DIM + spec.extra_inputs)
+}
+
+/// The DQN network Q(s, ·), optionally with dueling heads: Q = V + A − mean(A).
+#[derive(Module, Debug)]
+pub struct QNetwork {
+    trunk: Trunk,
+    dense: Dense,
+    advantage: Linear,
+    value: Option<Linear>,
+}
+
+impl QNetwork {
+    /// A freshly initialised network of shape `spec` (see [`initialize`] for seeding).
+    pub fn new(spec: &NetworkSpec, device: &Device) -> Self {
+        let width = last_width(spec);
+        Self {
+            trunk: Trunk::new(spec, device),
+            dense: Dense::new(spec.trunk_features() + STATE_DIM, &spec.hidden, device),
+            advantage: LinearConfig::new(width, spec.outputs).init(device),
+            value: spec
+                .dueling
+                .then(|| LinearConfig::new(width, 1).init(device)),
+        }
+    }
+
+    /// Scans `[batch, beams, FRAMES]` and state `[batch, STATE_DIM]` → Q-values `[batch, actions]`.
+    pub fn forward(&self, scans: Tensor<3>, state: Tensor<2>) -> Tensor<2> {
+        let features = Tensor::cat(vec![self.trunk.forward(scans), state], 1);
+        let hidden = self.dense.forward(features);
+        let advantage = self.advantage.forward(hidden.clone());
+        match &self.value {
+            None => advantage,
+            Some(value) => {
+                let mean = advantage.clone().mean_dim(1); // [B, 1]
+                value.forward(hidden) + advantage - mean
+            }
+        }
+    }
+}
+
+/// The DDPG actor μ(s): tanh outputs, in units of the robot's velocity limits.
+#[derive(Module, Debug)]
+pub struct PolicyNetwork {
+    trunk: Trunk,
+    dense: Dense,
+    output: Linear,
+}
+
+impl PolicyNetwork {
+    /// A freshly initialised network of shape `spec`.
+    pub fn new(spec: &NetworkSpec, device: &Device) -> Self {
+        Self {
+            trunk: Trunk::new(spec, device),
+            dense: Dense::new(spec.trunk_features() + STATE_DIM, &spec.hidden, device),
+            output: LinearConfig::new(last_width(spec), spec.outputs).init(device),
+        }
+    }
+
+    /// Scans and state → action `[batch, action_dim]` in [-1, 1].
+    pub fn forward(&self, scans: Tensor<3>, state: Tensor<2>) -> Tensor<2> {
+        let features = Tensor::cat(vec![self.trunk.forward(scans), state], 1);
+        tanh(self.output.forward(self.dense.forward(features)))
+    }
+}
+
+/// The DDPG critic Q(s, a); the action joins the trunk's features and the state.
+#[derive(Module, Debug)]
+pub struct CriticNetwork {
+    trunk: Trunk,
+    dense: Dense,
+    output: Linear,
+}
+
+impl CriticNetwork {
+    /// A freshly initialised network of shape `spec`.
+    pub fn new(spec: &NetworkSpec, device: &Device) -> Self {
+        let inputs = spec.trunk_features() + STATE_DIM + spec.extra_inputs;
+        Self {
+            trunk: Trunk::new(spec, device),
+            dense: Dense::new(inputs, &spec.hidden, device),
+            output: LinearConfig::new(last_width(spec), 1).init(device),
+        }
+    }
+
+    /// Scans, state and action `[batch, action_dim]` → Q `[batch, 1]`.
+    pub fn forward(&self, scans: Tensor<3>, state: Tensor<2>, action: Tensor<2>) -> Tensor<2> {
+        let features = Tensor::cat(vec![self.trunk.forward(scans), state, action], 1);
+        self.output.forward(self.dense.forward(features))
+    }
+}
+
+/// Re-initialises every parameter from `rng`, the way PyTorch initialises `Linear`: weights and
+/// biases uniform in ±1/√fan_in. burn's own initialisers draw from a backend-global generator;
+/// this keeps initialisation a pure function of the run seed.
+pub fn initialize<M: Module>(module: M, rng: &mut Rng) -> M {
+    struct Initializer<'a> {
+        rng: &'a mut Rng,
+        fan_in: usize,
+    }
+    impl ModuleMapper for Initializer<'_> {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let (id, tensor, mapper) = param.consume();
+            let shape = tensor.shape();
+            let dims = shape.dims::<D>();
+            if D >= 2 {
+                // Linear weights are [fan_in, fan_out]; the bias that follows shares fan_in.
+                self.fan_in = dims[0];
+            }
+            let bound = 1.0 / (self.fan_in.max(1) as f64).sqrt();
+            let values: Vec<f32> = (0..shape.num_elements())
+                .map(|_| self.rng.range(-bound, bound) as f32)
+                .collect();
+            let require_grad = tensor.is_require_grad();
+            let mut fresh = Tensor::<D>::from_data(TensorData::new(values, shape), &tensor.device());
+            if require_grad {
+                fresh = fresh.require_grad();
+            }
+            Param::from_mapped_value(id, fresh, mapper)
+        }
+    }
+    module.map(&mut Initializer { rng, fan_in: 1 })
+}
+
+/// A batch of observations laid out as the networks' inputs (host memory, reused).
+#[derive(Debug, Clone)]
+pub struct ObservationBatch {
+    beams: usize,
+    range_scale: f32,
+    /// `[len, beams, FRAMES]`, ranges divided by the maximum range.
+    pub scans: Vec<f32>,
+    /// `[len, STATE_DIM]`.
+    pub state: Vec<f32>,
+    len: usize,
+}
+
+impl ObservationBatch {
+    /// An empty batch for scans of `beams` beams with maximum range `max_range` metres.
+    pub fn new(beams: usize, max_range: f64) -> Self {
+        assert!(beams <= MAX_BEAMS, "validated by Config::validate");
+        Self {
+            beams,
+            range_scale: (1.0 / (max_range * 1000.0)) as f32,
+            scans: Vec::new(),
+            state: Vec::new(),
+            len: 0,
+        }
+    }
+
+    /// The batch for the configured laser.
+    pub fn for_config(config: &Config) -> Self {
+        Self::new(config.laser.beams(), config.laser.max_range)
+    }
+
+    /// Empties the batch, keeping its memory.
+    pub fn clear(&mut self) {
+        self.scans.clear();
+        self.state.clear();
+        self.len = 0;
+    }
+
+    /// Observations in the batch.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Appends one observation.
+    pub fn push(&mut self, obs: &Observation) {
+        for beam in 0..self.beams {
+            for frame in &obs.scans {
+                self.scans.push(f32::from(frame[beam]) * self.range_scale);
+            }
+        }
+        self.state.extend_from_slice(&obs.state);
+        self.len += 1;
+    }
+
+    /// The batch as tensors on `device`: scans `[len, beams, FRAMES]`, state `[len, STATE_DIM]`.
+    pub fn to_tensors(&self, device: &Device) -> (Tensor<3>, Tensor<2>) {
+        let scans = TensorData::new(self.scans.clone(), [self.len, self.beams, FRAMES]);
+        let state = TensorData::new(self.state.clone(), [self.len, STATE_DIM]);
+        (Tensor::from_data(scans, device), Tensor::from_data(state, device))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::conv::Conv1dConfig;
+
+    fn small_config() -> Config {
+        Config::from_toml(
+            "[laser]\nfov_deg = 90.0\n[network]\nconv_channels = [4, 6]\nconv_kernels = [5, 3]\nconv_strides = [2, 2]\nhidden = [16]\n",
+            "test",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn unfold_linear_computes_what_conv1d_computes() {
+        let device = Device::flex();
+        let (batch, cin, cout, length, k, s) = (3, 3, 5, 40, 5, 2);
+        let layer = initialize(ConvLayer::new(cin, cout, k, s, &device), &mut Rng::new(1));
+        // Copy the layer's weights into a Conv1d: conv[o, c, j] = linear[c * k + j, o].
+        let weight = layer.linear.weight.val().into_data().try_to_vec::<f32>().unwrap();
+        let bias = layer.linear.bias.as_ref().unwrap().val().into_data().try_to_vec::<f32>().unwrap();
+        let mut conv_weight = vec![0.0f32; cout * cin * k];
+        for o in 0..cout {
+            for c in 0..cin {
+                for j in 0..k {
+                    conv_weight[(o * cin + c) * k + j] = weight[(c * k + j) * cout + o];
+                }
+            }
+        }
+        let mut conv = Conv1dConfig::new(cin, cout, k).with_stride(s).init(&device);
+        conv.weight = Param::from_tensor(Tensor::from_data(
+            TensorData::new(conv_weight, [cout, cin, k]),
+            &device,
+        ));
+        conv.bias = Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(bias, [cout]),
+            &device,
+        )));
+        let mut rng = Rng::new(2);
+        let input: Vec<f32> = (0..batch * length * cin).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        // Ours is channels last [B, L, C]; Conv1d's is channels first [B, C, L].
+        let ours = layer.forward(Tensor::from_data(
+            TensorData::new(input.clone(), [batch, length, cin]),
+            &device,
+        ));
+        let theirs = relu(conv.forward(
+            Tensor::<3>::from_data(TensorData::new(input, [batch, length, cin]), &device)
+                .swap_dims(1, 2),
+        ))
+        .swap_dims(1, 2);
+        assert_eq!(ours.dims(), theirs.dims());
+        let a = ours.into_data().try_to_vec::<f32>().unwrap();
+        let b = theirs.into_data().try_to_vec::<f32>().unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn networks_have_the_documented_shapes() {
+        let config = small_config();
+        let device = Device::flex();
+        let spec = NetworkSpec::q_network(&config);
+        assert_eq!(spec.beams, 90);
+        // 90 → (90 - 5) / 2 + 1 = 43 → (43 - 3) / 2 + 1 = 21 positions of 6 channels.
+        assert_eq!(spec.trunk_features(), 126);
+        let q = QNetwork::new(&spec, &device);
+        let mut batch = ObservationBatch::for_config(&config);
+        let obs = Observation {
+            scans: [[5000; MAX_BEAMS]; FRAMES],
+            scan_ids: [0; FRAMES],
+            state: [0.5; STATE_DIM],
+        };
+        batch.push(&obs);
+        batch.push(&obs);
+        let (scans, state) = batch.to_tensors(&device);
+        assert_eq!(q.forward(scans.clone(), state.clone()).dims(), [2, 18]);
+        let policy = PolicyNetwork::new(&NetworkSpec::policy(&config), &device);
+        let action = policy.forward(scans.clone(), state.clone());
+        assert_eq!(action.dims(), [2, 2]);
+        let critic = CriticNetwork::new(&NetworkSpec::critic(&config), &device);
+        assert_eq!(critic.forward(scans, state, action).dims(), [2, 1]);
+    }
+
+    #[test]
+    fn initialization_is_a_function_of_the_seed() {
+        let config = small_config();
+        let device = Device::flex();
+        let spec = NetworkSpec::q_network(&config);
+        let flat = |seed| {
+            let q = initialize(QNetwork::new(&spec, &device), &mut Rng::new(seed));
+            crate::weights::flatten(&q)
+        };
+        assert_eq!(flat(3), flat(3));
+        assert_ne!(flat(3), flat(4));
+    }
+}

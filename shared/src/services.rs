@@ -1,0 +1,368 @@
+//! The run's iceoryx2 services, each declared once: its name, payload type and settings.
+//!
+//! Every process opens a service through the opener here, so all sides agree on the quality of
+//! service (iceoryx2 refuses to open a service whose settings differ from its creator's). The
+//! names carry the run's namespace, `throng/<run-id>/<service>`, and every node of a run uses a
+//! [`RunNamespace`]'s iceoryx2 configuration, whose file prefix and root directory are the run's
+//! own: two runs on one machine never see each other's services, and the run's files in
+//! `/dev/shm` can be found (and must be gone after shutdown) by their prefix.
+//!
+//! iceoryx2's defaults do not fit here: 2 publishers per service, subscriber buffers of 2, and
+//! safe overflow on (silently overwriting unread samples). The transitions path is lossless:
+//! safe overflow off, the publisher retries until delivered, and both ends count.
+
+use std::path::PathBuf;
+
+use iceoryx2::config::Config as IoxConfig;
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{publish_subscribe, request_response};
+
+use crate::config::Config;
+use crate::wire::{
+    EpisodeStats, LearnerStatus, PriorityUpdate, ReplayStats, SampleRequest,
+    SampleResponseHeader, SampledTransition, TransitionBatch, WeightsHeader,
+};
+
+/// The iceoryx2 service type throng uses: inter-process, one thread per port.
+pub type Ipc = ipc::Service;
+
+/// Largest batch the `sample` service can carry.
+pub const MAX_SAMPLE_BATCH: usize = 1024;
+/// Largest number of entries in one `priorities` message.
+pub const MAX_PRIORITY_UPDATES: usize = MAX_SAMPLE_BATCH;
+/// Requests a learner keeps in flight (its prefetch depth is capped by this).
+pub const MAX_REQUESTS_IN_FLIGHT: usize = 4;
+
+/// Why a service or node could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The run id cannot be part of a service name or file prefix.
+    #[error(
+        "run id `{0}` is not usable: use 1 to 48 characters from A-Z, a-z, 0-9, '-' and '_'"
+    )]
+    BadRunId(String),
+    /// iceoryx2 refused to create the node.
+    #[error("cannot create iceoryx2 node `{name}`: {message}")]
+    Node {
+        /// The node's name.
+        name: String,
+        /// iceoryx2's error.
+        message: String,
+    },
+    /// iceoryx2 refused to open or create the service.
+    #[error("cannot open service `{service}`: {message}")]
+    Open {
+        /// The service name.
+        service: String,
+        /// iceoryx2's error.
+        message: String,
+    },
+}
+
+/// One run's namespace: the service-name prefix and the iceoryx2 configuration.
+#[derive(Debug, Clone)]
+pub struct RunNamespace {
+    run_id: String,
+    iceoryx: IoxConfig,
+}
+
+impl RunNamespace {
+    /// The namespace of run `run_id`.
+    pub fn new(run_id: &str) -> Result<Self, ServiceError> {
+        let usable = !run_id.is_empty()
+            && run_id.len() <= 48
+            && run_id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !usable {
+            return Err(ServiceError::BadRunId(run_id.to_string()));
+        }
+        let mut iceoryx = IoxConfig::default();
+        let prefix = Self::file_prefix_of(run_id);
+        iceoryx.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|_| ServiceError::BadRunId(run_id.to_string()))?;
+        let root = Self::root_dir_of(run_id);
+        let root = Path::new(root.to_string_lossy().as_bytes())
+            .map_err(|_| ServiceError::BadRunId(run_id.to_string()))?;
+        iceoryx.global.set_root_path(&root);
+        Ok(Self {
+            run_id: run_id.to_string(),
+            iceoryx,
+        })
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    /// The prefix of every file the run's iceoryx2 nodes create in `/dev/shm`.
+    pub fn file_prefix(&self) -> String {
+        Self::file_prefix_of(&self.run_id)
+    }
+
+    fn file_prefix_of(run_id: &str) -> String {
+        format!("throng_{run_id}_")
+    }
+
+    /// The directory under which iceoryx2 keeps the run's node and service records.
+    pub fn root_dir(&self) -> PathBuf {
+        Self::root_dir_of(&self.run_id)
+    }
+
+    fn root_dir_of(run_id: &str) -> PathBuf {
+        PathBuf::from(format!("/tmp/iceoryx2/throng/{run_id}/"))
+    }
+
+    /// The full name of `service` in this run: `throng/<run-id>/<service>`.
+    pub fn service_name(&self, service: &str) -> String {
+        format!("throng/{}/{service}", self.run_id)
+    }
+
+    /// The iceoryx2 configuration every node of the run uses.
+    pub fn iceoryx_config(&self) -> &IoxConfig {
+        &self.iceoryx
+    }
+
+    /// Creates a node named `name` in the run. iceoryx2 handles SIGINT and SIGTERM for it:
+    /// `node.wait(..)` returns an error once either arrives. The handler is installed at the
+    /// first wait, so this waits once right away.
+    pub fn node(&self, name: &str) -> Result<Node<Ipc>, ServiceError> {
+        self.node_with(name, SignalHandlingMode::HandleTerminationRequests)
+    }
+
+    /// A node that leaves signals alone: for helper threads (a node is not `Send`, so each
+    /// thread that talks to iceoryx2 creates its own).
+    pub fn quiet_node(&self, name: &str) -> Result<Node<Ipc>, ServiceError> {
+        self.node_with(name, SignalHandlingMode::Disabled)
+    }
+
+    fn node_with(&self, name: &str, mode: SignalHandlingMode) -> Result<Node<Ipc>, ServiceError> {
+        let err = |message: String| ServiceError::Node {
+            name: name.to_string(),
+            message,
+        };
+        let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&self.iceoryx)
+            .signal_handling_mode(mode)
+            .create::<Ipc>()
+            .map_err(|e| err(format!("{e:?}")))?;
+        if mode == SignalHandlingMode::HandleTerminationRequests {
+            // Installs iceoryx2's signal handler now rather than at the first real wait; a
+            // signal already pending ends the process's loops at their first check.
+            let _ = node.wait(std::time::Duration::ZERO);
+        }
+        Ok(node)
+    }
+}
+
+fn service_name(ns: &RunNamespace, service: &str) -> Result<ServiceName, ServiceError> {
+    let full = ns.service_name(service);
+    ServiceName::new(&full).map_err(|e| ServiceError::Open {
+        service: full.clone(),
+        message: format!("{e:?}"),
+    })
+}
+
+fn open_error(ns: &RunNamespace, service: &str, e: impl std::fmt::Debug) -> ServiceError {
+    ServiceError::Open {
+        service: ns.service_name(service),
+        message: format!("{e:?}"),
+    }
+}
+
+/// Upper bound on nodes of one run: actors, learner (and its pipeline thread), replay server
+/// (and its snapshot thread), evaluator, supervisor, janitors.
+fn max_nodes(config: &Config) -> usize {
+    2 * config.services.max_actors + 16
+}
+
+/// `transitions`: actors → replay server, lossless with back-pressure.
+pub fn open_transitions(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, TransitionBatch, ()>, ServiceError> {
+    node.service_builder(&service_name(ns, "transitions")?)
+        .publish_subscribe::<TransitionBatch>()
+        .max_publishers(config.services.max_actors)
+        .max_subscribers(2)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(config.services.transitions_buffer)
+        .subscriber_max_borrowed_samples(config.services.transitions_buffer)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "transitions", e))
+}
+
+/// The publisher side of `transitions`: blocks (back-pressure) rather than dropping.
+pub fn transitions_publisher(
+    service: &publish_subscribe::PortFactory<Ipc, TransitionBatch, ()>,
+    ns: &RunNamespace,
+) -> Result<iceoryx2::port::publisher::Publisher<Ipc, TransitionBatch, ()>, ServiceError> {
+    service
+        .publisher_builder()
+        .max_loaned_samples(2)
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .create()
+        .map_err(|e| open_error(ns, "transitions", e))
+}
+
+/// `episodes`: actors → learner (and the supervisor), finished-episode statistics.
+pub fn open_episodes(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, EpisodeStats, ()>, ServiceError> {
+    node.service_builder(&service_name(ns, "episodes")?)
+        .publish_subscribe::<EpisodeStats>()
+        .max_publishers(config.services.max_actors + 1)
+        .max_subscribers(4)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(4096)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "episodes", e))
+}
+
+/// `weights`: learner → actors, history 1 so that a late or restarted actor gets the latest.
+/// Safe overflow stays on here: an actor only ever wants the newest weights.
+pub fn open_weights(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, [f32], WeightsHeader>, ServiceError> {
+    node.service_builder(&service_name(ns, "weights")?)
+        .publish_subscribe::<[f32]>()
+        .user_header::<WeightsHeader>()
+        .max_publishers(1)
+        .max_subscribers(config.services.max_actors + 4)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "weights", e))
+}
+
+/// `sample`: learner → replay server → learner.
+pub fn open_sample(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<
+    request_response::PortFactory<Ipc, SampleRequest, (), [SampledTransition], SampleResponseHeader>,
+    ServiceError,
+> {
+    node.service_builder(&service_name(ns, "sample")?)
+        .request_response::<SampleRequest, [SampledTransition]>()
+        .response_user_header::<SampleResponseHeader>()
+        .max_servers(1)
+        .max_clients(2)
+        .max_nodes(max_nodes(config))
+        .max_active_requests_per_client(MAX_REQUESTS_IN_FLIGHT)
+        .max_response_buffer_size(1)
+        .enable_safe_overflow_for_requests(false)
+        .enable_safe_overflow_for_responses(false)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "sample", e))
+}
+
+/// `priorities`: learner → replay server, new priorities for sampled keys (lossless).
+pub fn open_priorities(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, [PriorityUpdate], ()>, ServiceError> {
+    node.service_builder(&service_name(ns, "priorities")?)
+        .publish_subscribe::<[PriorityUpdate]>()
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(64)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "priorities", e))
+}
+
+/// `replay-stats`: replay server → anyone, its counters; only the newest matters.
+pub fn open_replay_stats(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, ReplayStats, ()>, ServiceError> {
+    node.service_builder(&service_name(ns, "replay-stats")?)
+        .publish_subscribe::<ReplayStats>()
+        .max_publishers(1)
+        .max_subscribers(8)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "replay-stats", e))
+}
+
+/// `learner-status`: learner → anyone, its progress; only the newest matters.
+pub fn open_learner_status(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, LearnerStatus, ()>, ServiceError> {
+    node.service_builder(&service_name(ns, "learner-status")?)
+        .publish_subscribe::<LearnerStatus>()
+        .max_publishers(1)
+        .max_subscribers(8)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(1)
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "learner-status", e))
+}
+
+/// Files in `/dev/shm` that belong to the run (by their prefix).
+pub fn shm_files(ns: &RunNamespace) -> Vec<PathBuf> {
+    let prefix = ns.file_prefix();
+    std::fs::read_dir("/dev/shm")
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                .map(|e| e.path())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Removes what dead nodes of the run left behind (their records and shared memory), so the
+/// next process can open the services. Returns how many dead nodes were cleaned.
+pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> u64 {
+    let state = node.try_cleanup_dead_nodes();
+    state.cleanups
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn service_names_carry_the_run_namespace() {
+        let ns = RunNamespace::new("exp-7_a").unwrap();
+        assert_eq!(ns.service_name("transitions"), "throng/exp-7_a/transitions");
+        assert_eq!(ns.file_prefix(), "throng_exp-7_a_");
+    }
+
+    #[test]
+    fn unusable_run_ids_are_refused() {
+        for id in ["", "a/b", "has space", &"x".repeat(49)] {
+            assert!(matches!(RunNamespace::new(id), Err(ServiceError::BadRunId(_))), "{id:?}");
+        }
+    }
+}

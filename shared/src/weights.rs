@@ -1,0 +1,244 @@
+//! Weight packing: a network's parameters as one flat `[f32]` and back, with the layout id and
+//! checksum that travel in the `weights` header.
+//!
+//! Parameters are visited in field-declaration order (burn's `ModuleVisitor` / `ModuleMapper`),
+//! so the learner's and the actors' copies of the same network agree on where each value goes.
+//! The layout id hashes every parameter's shape in that order: weights for a differently shaped
+//! network are refused instead of silently loaded into the wrong places.
+
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
+use burn::prelude::*;
+
+use crate::checksum::checksum_f32;
+use crate::seed::mix64;
+use crate::wire::WeightsHeader;
+
+/// Why a weights message was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WeightsError {
+    /// The header names another parameter layout.
+    #[error("weights layout {got:#018x} does not match this network's {expected:#018x}")]
+    Layout {
+        /// This network's layout id.
+        expected: u64,
+        /// The message's.
+        got: u64,
+    },
+    /// The payload has the wrong number of values.
+    #[error("weights carry {got} values, this network has {expected}")]
+    Length {
+        /// This network's parameter count.
+        expected: usize,
+        /// The message's.
+        got: usize,
+    },
+    /// The payload does not match its checksum.
+    #[error("weights checksum mismatch (header {expected:#018x}, payload {got:#018x})")]
+    Checksum {
+        /// The header's checksum.
+        expected: u64,
+        /// The payload's.
+        got: u64,
+    },
+}
+
+struct Shapes {
+    hash: u64,
+    count: usize,
+}
+
+impl ModuleVisitor for Shapes {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let shape = param.lazy_shape();
+        self.hash = mix64(self.hash ^ D as u64);
+        for d in shape.dims::<D>() {
+            self.hash = mix64(self.hash ^ d as u64);
+        }
+        self.count += shape.num_elements();
+    }
+}
+
+/// The identity of `module`'s parameter layout (shapes in visit order).
+pub fn layout_id<M: Module>(module: &M) -> u64 {
+    let mut shapes = Shapes { hash: 0x7468_726f_6e67, count: 0 };
+    module.visit(&mut shapes);
+    shapes.hash
+}
+
+/// Number of float parameters of `module`.
+pub fn parameter_count<M: Module>(module: &M) -> usize {
+    let mut shapes = Shapes { hash: 0, count: 0 };
+    module.visit(&mut shapes);
+    shapes.count
+}
+
+struct Flatten<'a> {
+    out: &'a mut Vec<f32>,
+}
+
+impl ModuleVisitor for Flatten<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let data = param.val().into_data();
+        match data.as_slice::<f32>() {
+            Ok(values) => self.out.extend_from_slice(values),
+            // Networks here are f32 throughout; another dtype would be converted.
+            Err(_) => self.out.extend(data.iter::<f32>()),
+        }
+    }
+}
+
+/// Appends `module`'s parameters to `out`, in visit order.
+pub fn flatten_into<M: Module>(module: &M, out: &mut Vec<f32>) {
+    module.visit(&mut Flatten { out });
+}
+
+/// `module`'s parameters as one vector.
+pub fn flatten<M: Module>(module: &M) -> Vec<f32> {
+    let mut out = Vec::with_capacity(parameter_count(module));
+    flatten_into(module, &mut out);
+    out
+}
+
+struct Unflatten<'a> {
+    values: &'a [f32],
+    offset: usize,
+}
+
+impl ModuleMapper for Unflatten<'_> {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let (id, tensor, mapper) = param.consume();
+        let shape = tensor.shape();
+        let n = shape.num_elements();
+        let values = self.values[self.offset..self.offset + n].to_vec();
+        self.offset += n;
+        let require_grad = tensor.is_require_grad();
+        let mut fresh = Tensor::<D>::from_data(TensorData::new(values, shape), &tensor.device());
+        if require_grad {
+            fresh = fresh.require_grad();
+        }
+        Param::from_mapped_value(id, fresh, mapper)
+    }
+}
+
+/// `module` with its parameters replaced by `values` (in visit order).
+pub fn unflatten<M: Module>(module: M, values: &[f32]) -> Result<M, WeightsError> {
+    let expected = parameter_count(&module);
+    if values.len() != expected {
+        return Err(WeightsError::Length {
+            expected,
+            got: values.len(),
+        });
+    }
+    Ok(module.map(&mut Unflatten { values, offset: 0 }))
+}
+
+/// The header for publishing `values` as weights version `version`.
+pub fn header(values: &[f32], layout_id: u64, version: u64, learner_step: u64, round: u64) -> WeightsHeader {
+    WeightsHeader {
+        version,
+        learner_step,
+        checksum: checksum_f32(values),
+        layout_id,
+        round,
+        len: values.len() as u64,
+    }
+}
+
+/// Checks a received weights message against the network it is meant for.
+pub fn verify(header: &WeightsHeader, values: &[f32], layout_id: u64) -> Result<(), WeightsError> {
+    if header.layout_id != layout_id {
+        return Err(WeightsError::Layout {
+            expected: layout_id,
+            got: header.layout_id,
+        });
+    }
+    if header.len != values.len() as u64 {
+        return Err(WeightsError::Length {
+            expected: header.len as usize,
+            got: values.len(),
+        });
+    }
+    let got = checksum_f32(values);
+    if got != header.checksum {
+        return Err(WeightsError::Checksum {
+            expected: header.checksum,
+            got,
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::network::{NetworkSpec, ObservationBatch, QNetwork, initialize};
+    use crate::seed::Rng;
+    use crate::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
+
+    fn observation(seed: u64) -> Observation {
+        let mut rng = Rng::new(seed);
+        let mut obs = Observation {
+            scans: [[0; MAX_BEAMS]; FRAMES],
+            scan_ids: [0; FRAMES],
+            state: [0.0; STATE_DIM],
+        };
+        for frame in &mut obs.scans {
+            for r in frame.iter_mut() {
+                *r = rng.below(10_000) as u16;
+            }
+        }
+        for s in &mut obs.state {
+            *s = rng.range(-1.0, 1.0) as f32;
+        }
+        obs
+    }
+
+    #[test]
+    fn pack_then_unpack_gives_an_identical_forward() {
+        let config = Config::default();
+        let device = Device::flex();
+        let spec = NetworkSpec::q_network(&config);
+        let trained = initialize(QNetwork::new(&spec, &device), &mut Rng::new(11));
+        let values = flatten(&trained);
+        let message = header(&values, layout_id(&trained), 3, 60, 0);
+
+        // The receiving side: another freshly initialised network of the same shape.
+        let receiver = initialize(QNetwork::new(&spec, &device), &mut Rng::new(99));
+        verify(&message, &values, layout_id(&receiver)).unwrap();
+        let loaded = unflatten(receiver, &values).unwrap();
+
+        let mut batch = ObservationBatch::for_config(&config);
+        batch.push(&observation(1));
+        batch.push(&observation(2));
+        let (scans, state) = batch.to_tensors(&device);
+        let a = trained.forward(scans.clone(), state.clone()).into_data();
+        let b = loaded.forward(scans, state).into_data();
+        assert_eq!(a.try_to_vec::<f32>().unwrap(), b.try_to_vec::<f32>().unwrap());
+    }
+
+    #[test]
+    fn wrong_layout_length_or_checksum_is_refused() {
+        let config = Config::default();
+        let device = Device::flex();
+        let q = QNetwork::new(&NetworkSpec::q_network(&config), &device);
+        let values = flatten(&q);
+        let id = layout_id(&q);
+        let good = header(&values, id, 1, 1, 0);
+
+        let other = Config::from_toml("[network]\nhidden = [64]\n", "t").unwrap();
+        let other_q = QNetwork::new(&NetworkSpec::q_network(&other), &device);
+        assert!(matches!(
+            verify(&good, &values, layout_id(&other_q)),
+            Err(WeightsError::Layout { .. })
+        ));
+        let mut corrupt = values.clone();
+        corrupt[17] += 1.0;
+        assert!(matches!(verify(&good, &corrupt, id), Err(WeightsError::Checksum { .. })));
+        assert!(matches!(
+            verify(&good, &values[1..], id),
+            Err(WeightsError::Length { .. })
+        ));
+        assert!(matches!(unflatten(q, &values[1..]), Err(WeightsError::Length { .. })));
+    }
+}

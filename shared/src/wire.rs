@@ -1,0 +1,390 @@
+//! The wire types: plain `#[repr(C)]` data of fixed size that travels through iceoryx2's shared
+//! memory between processes.
+//!
+//! Rules on every type here: fixed size, explicit discriminants for anything enum-like (carried
+//! as `u32`), no pointers, and a layout pinned by a test. A change of any layout bumps
+//! [`LAYOUT_VERSION`], which every transition batch carries and the replay server checks.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the transition layout; the replay server refuses batches with another.
+pub const LAYOUT_VERSION: u32 = 1;
+/// Largest number of beams a scan can have on the wire (360° at 1°).
+pub const MAX_BEAMS: usize = 360;
+/// Scans stacked into one observation (oldest first).
+pub const FRAMES: usize = 3;
+/// Length of the observation's state vector: goal distance / max range, cos and sin of the
+/// goal bearing, and the body-frame velocity (v_x, v_y, ω) in units of its limits.
+pub const STATE_DIM: usize = 6;
+/// Length of a continuous command (v_x, v_y, ω), in units of the robot's limits.
+pub const ACTION_DIM: usize = 3;
+/// Transitions in one `transitions` message.
+pub const TRANSITIONS_PER_BATCH: usize = 32;
+/// `Transition::action_index` of a continuous-action transition.
+pub const NO_ACTION_INDEX: u32 = u32::MAX;
+/// `Transition::priority` when the actor computed none: the replay uses its current maximum.
+pub const NO_PRIORITY: f32 = -1.0;
+
+/// What the robot perceives at one control step: the last [`FRAMES`] laser scans and its goal
+/// and velocity.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Observation {
+    /// Ranges in millimetres, `scans[FRAMES - 1]` the newest; beams past the configured count
+    /// are 0. At an episode's start the first scan fills every frame.
+    pub scans: [[u16; MAX_BEAMS]; FRAMES],
+    /// Identity of each frame's scan, unique within a run: equal ids mean the same scan, so a
+    /// consumer may store a scan shared by consecutive observations once.
+    pub scan_ids: [u64; FRAMES],
+    /// See [`STATE_DIM`].
+    pub state: [f32; STATE_DIM],
+}
+
+/// One n-step transition (s_t, a_t, R_t, γ^k, s_{t+k}), k ≤ n, assembled on the actor.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Transition {
+    /// s_t.
+    pub obs: Observation,
+    /// s_{t+k}; when `discount` is 0 (terminal) it is the final observation, never bootstrapped.
+    pub next_obs: Observation,
+    /// The command a_t in units of the limits, each component in [-1, 1]; unused ones 0.
+    pub action: [f32; ACTION_DIM],
+    /// Index into the discrete grid, or [`NO_ACTION_INDEX`] for a continuous action.
+    pub action_index: u32,
+    /// R_t = Σ_{i<k} γ^i r_{t+i}.
+    pub reward: f32,
+    /// γ^k when s_{t+k} is not terminal, 0 when it is.
+    pub discount: f32,
+    /// The actor's initial priority |δ| (Ape-X), or [`NO_PRIORITY`].
+    pub priority: f32,
+    /// k, the number of rewards summed into `reward`.
+    pub steps: u32,
+}
+
+/// Flag of [`TransitionBatch::flags`]: the last batch of the actor's lockstep round.
+pub const END_OF_ROUND: u32 = 1;
+
+/// One `transitions` message: up to [`TRANSITIONS_PER_BATCH`] transitions from one actor.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct TransitionBatch {
+    /// Must equal [`LAYOUT_VERSION`].
+    pub layout_version: u32,
+    /// The sending actor.
+    pub actor_id: u32,
+    /// A number fixed for one run of an actor process; a new one (a restart) restarts `sequence`.
+    pub incarnation: u64,
+    /// Consecutive per actor incarnation from 0, so the receiver can count gaps.
+    pub sequence: u64,
+    /// Transitions this incarnation sent before this batch: the receiver counts any it never
+    /// got as lost.
+    pub sent_before: u64,
+    /// Version of the weights that chose the actions.
+    pub policy_version: u64,
+    /// Lockstep round (0 in asynchronous mode).
+    pub round: u64,
+    /// Valid entries of `transitions`.
+    pub len: u32,
+    /// [`END_OF_ROUND`] or 0.
+    pub flags: u32,
+    /// The transitions; entries past `len` are unspecified.
+    pub transitions: [Transition; TRANSITIONS_PER_BATCH],
+}
+
+/// The user header of a `weights` message, whose payload is the flat `[f32]` parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct WeightsHeader {
+    /// Counts publications from 1.
+    pub version: u64,
+    /// The learner's update count when the weights were taken.
+    pub learner_step: u64,
+    /// `checksum` of the payload's bytes.
+    pub checksum: u64,
+    /// Identity of the network's parameter layout (see `weights::layout_id`).
+    pub layout_id: u64,
+    /// Lockstep round these weights close (0 in asynchronous mode).
+    pub round: u64,
+    /// Number of `f32` in the payload.
+    pub len: u64,
+}
+
+/// How an episode ended. Carried as `u32` on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u32)]
+pub enum Outcome {
+    /// The waypoint was reached.
+    Success = 0,
+    /// The robot ran into a person.
+    PersonCollision = 1,
+    /// A person walked into the robot while it stood still or moved away.
+    StruckFromBehind = 2,
+    /// The robot hit a wall or obstacle.
+    WallCollision = 3,
+    /// Time ran out.
+    Timeout = 4,
+}
+
+impl Outcome {
+    /// Every outcome, in discriminant order.
+    pub const ALL: [Outcome; 5] = [
+        Outcome::Success,
+        Outcome::PersonCollision,
+        Outcome::StruckFromBehind,
+        Outcome::WallCollision,
+        Outcome::Timeout,
+    ];
+
+    /// The outcome with discriminant `value`, if any.
+    pub fn from_u32(value: u32) -> Option<Outcome> {
+        Outcome::ALL.get(value as usize).copied()
+    }
+
+    /// Whether the episode ended in any collision with a person.
+    pub fn is_person_collision(self) -> bool {
+        matches!(self, Outcome::PersonCollision | Outcome::StruckFromBehind)
+    }
+}
+
+/// One `episodes` message: the statistics of a finished episode.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct EpisodeStats {
+    /// The actor that ran it.
+    pub actor_id: u32,
+    /// The environment within the actor.
+    pub env_id: u32,
+    /// The environment's episode counter.
+    pub episode: u64,
+    /// Version of the weights at the episode's end.
+    pub policy_version: u64,
+    /// [`Outcome`] discriminant.
+    pub outcome: u32,
+    /// Control steps taken.
+    pub steps: u32,
+    /// Undiscounted sum of rewards.
+    pub total_reward: f32,
+    /// Simulated seconds.
+    pub duration: f32,
+    /// Metres the robot travelled.
+    pub path_length: f32,
+    /// Smallest edge-to-edge gap to any person over the episode (metres; max range if none).
+    pub min_gap: f32,
+    /// Steps with a person's edge within the discomfort distance of the robot's.
+    pub discomfort_steps: u32,
+    /// Pedestrians in the scenario.
+    pub pedestrians: u32,
+    /// The actor's exploration rate (ε or noise scale) during the episode.
+    pub exploration: f32,
+    /// Explicit padding (always 0).
+    pub reserved: u32,
+}
+
+/// A `sample` request: the learner asks for `batch_size` transitions.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct SampleRequest {
+    /// Transitions wanted (≤ the server's maximum batch).
+    pub batch_size: u32,
+    /// Explicit padding (always 0).
+    pub reserved: u32,
+    /// Importance-sampling exponent β; negative asks the server to use its own annealed β.
+    pub beta: f64,
+    /// Lockstep: answer only once every actor's round `min_round` is inserted (0 = now).
+    pub min_round: u64,
+    /// Priority updates the learner has sent so far; the server applies that many before it
+    /// samples (lockstep ordering; asynchronous learners send 0).
+    pub priority_updates_sent: u64,
+}
+
+/// Why a `sample` response carries no transitions, or that it does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum SampleStatus {
+    /// The payload holds the batch.
+    Ok = 0,
+    /// The table holds fewer than `replay.min_size` transitions.
+    NotEnoughData = 1,
+    /// The samples-per-insert limiter holds the learner back until more is inserted.
+    RateLimited = 2,
+    /// The requested lockstep round is not inserted yet, or priorities are still in flight.
+    NotReady = 3,
+    /// The request was malformed (e.g. a batch larger than the server's maximum).
+    Refused = 4,
+}
+
+/// The user header of a `sample` response.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct SampleResponseHeader {
+    /// [`SampleStatus`] discriminant.
+    pub status: u32,
+    /// Explicit padding (always 0).
+    pub reserved: u32,
+    /// Transitions in the table.
+    pub size: u64,
+    /// Transitions inserted since the start.
+    pub inserted: u64,
+    /// The β the weights were computed with.
+    pub beta: f64,
+}
+
+/// One sampled transition with the key to update its priority and its importance weight.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct SampledTransition {
+    /// The key a priority update names; stale once the slot is reused.
+    pub key: u64,
+    /// Importance-sampling weight (N·P(i))^-β divided by the largest any stored transition
+    /// could have (Schaul 2016), so it lies in (0, 1].
+    pub weight: f32,
+    /// Explicit padding (always 0).
+    pub reserved: u32,
+    /// The transition as the actor sent it.
+    pub transition: Transition,
+}
+
+/// One entry of a `priorities` message (payload `[PriorityUpdate]`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct PriorityUpdate {
+    /// The key from the sample.
+    pub key: u64,
+    /// The new priority |δ| (before ε and α).
+    pub priority: f32,
+    /// Explicit padding (always 0).
+    pub reserved: u32,
+}
+
+/// Reasons a transition is rejected, indexing [`ReplayStats::rejected`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum RejectReason {
+    /// NaN or infinity in a float field.
+    NonFinite = 0,
+    /// A range above the laser's maximum.
+    RangeOutOfBounds = 1,
+    /// A batch with another [`LAYOUT_VERSION`] (all its transitions).
+    LayoutVersion = 2,
+    /// An action outside the action space.
+    ActionOutOfSpace = 3,
+    /// A discount outside [0, 1], or a step count outside [1, n].
+    BadDiscount = 4,
+    /// A batch whose `len` exceeds its capacity, or an actor id past the limit.
+    MalformedBatch = 5,
+}
+
+impl RejectReason {
+    /// Every reason, in discriminant order.
+    pub const ALL: [RejectReason; 6] = [
+        RejectReason::NonFinite,
+        RejectReason::RangeOutOfBounds,
+        RejectReason::LayoutVersion,
+        RejectReason::ActionOutOfSpace,
+        RejectReason::BadDiscount,
+        RejectReason::MalformedBatch,
+    ];
+
+    /// The name used in logs and metrics.
+    pub fn name(self) -> &'static str {
+        match self {
+            RejectReason::NonFinite => "non_finite",
+            RejectReason::RangeOutOfBounds => "range_out_of_bounds",
+            RejectReason::LayoutVersion => "layout_version",
+            RejectReason::ActionOutOfSpace => "action_out_of_space",
+            RejectReason::BadDiscount => "bad_discount",
+            RejectReason::MalformedBatch => "malformed_batch",
+        }
+    }
+}
+
+/// Number of [`RejectReason`]s.
+pub const REJECT_REASONS: usize = RejectReason::ALL.len();
+
+/// One `replay-stats` message: the replay server's counters.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[repr(C)]
+pub struct ReplayStats {
+    /// Transitions in the table.
+    pub size: u64,
+    /// Table capacity.
+    pub capacity: u64,
+    /// Transitions received from actors (valid or not).
+    pub received: u64,
+    /// Transitions stored.
+    pub inserted: u64,
+    /// Transitions evicted (FIFO).
+    pub evicted: u64,
+    /// Transitions rejected, by [`RejectReason`].
+    pub rejected: [u64; REJECT_REASONS],
+    /// Batches missing from the actors' sequences.
+    pub sequence_gaps: u64,
+    /// Transitions the actors sent that never arrived (from `TransitionBatch::sent_before`).
+    pub lost: u64,
+    /// Transitions handed out to the learner.
+    pub sampled: u64,
+    /// Priority updates applied.
+    pub priority_updates: u64,
+    /// Priority updates ignored because their slot was reused since.
+    pub stale_updates: u64,
+    /// Bytes the table's storage holds.
+    pub bytes: u64,
+    /// Seconds the ingest side was held back by the rate limiter.
+    pub insert_wait: f64,
+    /// Seconds sample requests were refused by the rate limiter.
+    pub sample_wait: f64,
+    /// Highest lockstep round fully inserted.
+    pub round: u64,
+}
+
+/// One `learner-status` message: what the supervisor shows of the learner.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct LearnerStatus {
+    /// Updates performed (continues across resumes).
+    pub updates: u64,
+    /// Latest published weights version.
+    pub weights_version: u64,
+    /// Mean loss over the last report period.
+    pub loss: f32,
+    /// Share of the last report period spent waiting for data.
+    pub data_wait: f32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, size_of};
+
+    #[test]
+    fn layouts_are_pinned() {
+        // A change here changes the wire: bump LAYOUT_VERSION with it.
+        assert_eq!(size_of::<Observation>(), 2 * MAX_BEAMS * FRAMES + 8 * FRAMES + 4 * STATE_DIM);
+        assert_eq!(size_of::<Observation>(), 2208);
+        assert_eq!(align_of::<Observation>(), 8);
+        assert_eq!(size_of::<Transition>(), 4448);
+        assert_eq!(align_of::<Transition>(), 8);
+        assert_eq!(size_of::<TransitionBatch>(), 56 + TRANSITIONS_PER_BATCH * 4448);
+        assert_eq!(align_of::<TransitionBatch>(), 8);
+        assert_eq!(size_of::<WeightsHeader>(), 48);
+        assert_eq!(size_of::<EpisodeStats>(), 64);
+        assert_eq!(size_of::<SampleRequest>(), 32);
+        assert_eq!(size_of::<SampleResponseHeader>(), 32);
+        assert_eq!(size_of::<SampledTransition>(), 16 + 4448);
+        assert_eq!(size_of::<PriorityUpdate>(), 16);
+        assert_eq!(size_of::<ReplayStats>(), 8 * (14 + REJECT_REASONS));
+        assert_eq!(size_of::<ReplayStats>(), 160);
+        assert_eq!(size_of::<LearnerStatus>(), 24);
+    }
+
+    #[test]
+    fn outcome_discriminants_round_trip() {
+        for outcome in Outcome::ALL {
+            assert_eq!(Outcome::from_u32(outcome as u32), Some(outcome));
+        }
+        assert_eq!(Outcome::from_u32(5), None);
+        assert_eq!(Outcome::Timeout as u32, 4);
+    }
+}
