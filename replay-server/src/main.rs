@@ -1,1 +1,50 @@
-fn main() {}
+//! `replay-server`: the run's replay table, served over iceoryx2 until SIGINT/SIGTERM.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Parser;
+use throng_replay::ReplayServer;
+use throng_shared::run::RunDir;
+use throng_shared::{Config, RunNamespace};
+
+#[derive(Parser)]
+#[command(name = "replay-server", version, about = "throng's prioritized replay server")]
+struct Cli {
+    /// The run's id (its namespace for services and its directory under runs/).
+    #[arg(long)]
+    run_id: String,
+    /// Number of actors in the run (lockstep mode waits for each one's round).
+    #[arg(long)]
+    actors: u32,
+    /// Run configuration (TOML); keys it omits keep their defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one key, e.g. `--set replay.capacity=5000` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Override the run seed.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+fn main() {
+    throng_shared::logging::init("replay-server");
+    if let Err(e) = run(Cli::parse()) {
+        tracing::error!("{e:#}");
+        eprintln!("replay-server: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let mut config = Config::load(cli.config.as_deref(), &cli.overrides)?;
+    if let Some(seed) = cli.seed {
+        config.run.seed = seed;
+    }
+    let _span = tracing::info_span!("replay").entered();
+    let ns = RunNamespace::new(&cli.run_id)?;
+    let run_dir = RunDir::new(&config.run.runs_dir, &cli.run_id);
+    ReplayServer::new(&config, cli.actors, run_dir)?.run(&ns)?;
+    Ok(())
+}

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-use crate::wire::MAX_BEAMS;
+use crate::wire::{MAX_BEAMS, TRANSITIONS_PER_BATCH};
 
 /// The embedded default configuration, `deploy/configs/default.toml`.
 pub const DEFAULT_TOML: &str = include_str!("../../deploy/configs/default.toml");
@@ -377,6 +377,34 @@ pub struct ReplayConfig {
     pub snapshot: bool,
     pub snapshot_interval: f64,
     pub on_corrupt_snapshot: CorruptSnapshot,
+}
+
+impl ReplayConfig {
+    /// Why the samples-per-insert limiter of this configuration could deadlock or never start,
+    /// for inserts of `insert_batch` and samples of `sample_batch` items; `None` if it cannot.
+    ///
+    /// With ratio ρ and error buffer e, inserts are allowed while d + nρ ≤ ρm + e and samples
+    /// while d − b ≥ ρm − e (d = inserted·ρ − sampled): both are blocked at once exactly when
+    /// the window 2e is narrower than nρ + b.
+    /// The answer names the key at fault.
+    pub fn limiter_problem(&self, insert_batch: usize, sample_batch: usize) -> Option<(&'static str, String)> {
+        if self.min_size < sample_batch {
+            return Some(("replay.min_size", format!(
+                "min_size {} is below the batch size {sample_batch}: the first samples could never be drawn",
+                self.min_size
+            )));
+        }
+        let needed = insert_batch as f64 * self.samples_per_insert + sample_batch as f64;
+        if self.samples_per_insert > 0.0 && 2.0 * self.error_buffer < needed {
+            return Some(("replay.error_buffer", format!(
+                "is {}: with samples_per_insert {}, inserts of {insert_batch} and samples of {sample_batch} it must be at least {} or inserts and samples deadlock",
+                self.error_buffer,
+                self.samples_per_insert,
+                needed / 2.0
+            )));
+        }
+        None
+    }
 }
 
 /// The burn CPU backend the networks run on.
@@ -825,29 +853,11 @@ impl Config {
             rp.min_size >= 1 && rp.min_size <= rp.capacity,
             "must be in [1, replay.capacity]",
         );
-        c.require(
-            "replay.min_size",
-            rp.min_size >= self.batch_size(),
-            "must be at least the batch size",
-        );
         c.non_negative("replay.samples_per_insert", rp.samples_per_insert);
         c.non_negative("replay.error_buffer", rp.error_buffer);
         c.non_negative("replay.snapshot_interval", rp.snapshot_interval);
-        if rp.samples_per_insert > 0.0 {
-            // Reverb's rule: the window of allowed states must hold at least one insert and one
-            // sample of the batch, or inserts and samples each wait for the other.
-            let needed = rp.samples_per_insert.max(self.batch_size() as f64);
-            c.require(
-                "replay.error_buffer",
-                rp.error_buffer >= needed,
-                &format!(
-                    "is {}: with samples_per_insert {} and batches of {} it must be at least {} or inserts and samples deadlock",
-                    rp.error_buffer,
-                    rp.samples_per_insert,
-                    self.batch_size(),
-                    needed
-                ),
-            );
+        if let Some((key, problem)) = rp.limiter_problem(TRANSITIONS_PER_BATCH, self.batch_size()) {
+            c.require(key, false, &problem);
         }
 
         let ln = &self.learner;
@@ -1111,7 +1121,7 @@ mod tests {
     #[test]
     fn a_deadlocking_rate_limiter_is_refused() {
         let err = Config::from_toml(
-            "[replay]\nsamples_per_insert = 4.0\nerror_buffer = 10.0\n",
+            "[replay]\nsamples_per_insert = 4.0\nerror_buffer = 90.0\n",
             "user.toml",
         )
         .unwrap_err();

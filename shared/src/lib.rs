@@ -9,11 +9,14 @@
 //! - [`weights`]: a network's parameters as a flat `[f32]` with layout id and checksum.
 //! - [`seed`]: seed derivation from the run seed and the [`Rng`] every process uses.
 //! - [`checksum`]: the checksum of weights, checkpoints and snapshots.
+//! - [`run`]: the files a run leaves, and crash-safe writes.
 #![deny(missing_docs)]
 
 pub mod checksum;
 pub mod config;
+pub mod logging;
 pub mod network;
+pub mod run;
 pub mod seed;
 pub mod services;
 pub mod weights;

@@ -15,9 +15,19 @@ use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, tanh};
 
-use crate::config::{Algorithm, Config};
+use crate::config::{Algorithm, Backend, Config};
 use crate::seed::Rng;
 use crate::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
+
+/// The burn device of `backend` (CPU; no autodiff).
+pub fn device(backend: Backend) -> Device {
+    match backend {
+        Backend::Flex => Device::flex(),
+        // Deprecated in burn 0.22 in favour of flex; kept selectable for comparison.
+        #[allow(deprecated)]
+        Backend::Ndarray => Device::ndarray(),
+    }
+}
 
 /// The shape of a network, derived from the configuration.
 #[derive(Debug, Clone, PartialEq)]

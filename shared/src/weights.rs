@@ -132,15 +132,32 @@ pub fn unflatten<M: Module>(module: M, values: &[f32]) -> Result<M, WeightsError
     Ok(module.map(&mut Unflatten { values, offset: 0 }))
 }
 
-/// The header for publishing `values` as weights version `version`.
-pub fn header(values: &[f32], layout_id: u64, version: u64, learner_step: u64, round: u64) -> WeightsHeader {
+/// What a weights header says besides the payload's identity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Publication {
+    /// Counts publications from 1.
+    pub version: u64,
+    /// The learner's update count.
+    pub learner_step: u64,
+    /// The lockstep round these weights close (0 in asynchronous mode).
+    pub round: u64,
+    /// The curriculum's crowd size.
+    pub pedestrians: u32,
+    /// The curriculum stage.
+    pub stage: u32,
+}
+
+/// The header for publishing `values` of a network with layout `layout_id`.
+pub fn header(values: &[f32], layout_id: u64, publication: Publication) -> WeightsHeader {
     WeightsHeader {
-        version,
-        learner_step,
+        version: publication.version,
+        learner_step: publication.learner_step,
         checksum: checksum_f32(values),
         layout_id,
-        round,
+        round: publication.round,
         len: values.len() as u64,
+        pedestrians: publication.pedestrians,
+        stage: publication.stage,
     }
 }
 
@@ -201,7 +218,7 @@ mod tests {
         let spec = NetworkSpec::q_network(&config);
         let trained = initialize(QNetwork::new(&spec, &device), &mut Rng::new(11));
         let values = flatten(&trained);
-        let message = header(&values, layout_id(&trained), 3, 60, 0);
+        let message = header(&values, layout_id(&trained), Publication { version: 3, learner_step: 60, ..Publication::default() });
 
         // The receiving side: another freshly initialised network of the same shape.
         let receiver = initialize(QNetwork::new(&spec, &device), &mut Rng::new(99));
@@ -224,7 +241,7 @@ mod tests {
         let q = QNetwork::new(&NetworkSpec::q_network(&config), &device);
         let values = flatten(&q);
         let id = layout_id(&q);
-        let good = header(&values, id, 1, 1, 0);
+        let good = header(&values, id, Publication { version: 1, ..Publication::default() });
 
         let other = Config::from_toml("[network]\nhidden = [64]\n", "t").unwrap();
         let other_q = QNetwork::new(&NetworkSpec::q_network(&other), &device);

@@ -40,6 +40,15 @@ pub struct Observation {
     pub state: [f32; STATE_DIM],
 }
 
+impl Observation {
+    /// All zeros.
+    pub const ZERO: Observation = Observation {
+        scans: [[0; MAX_BEAMS]; FRAMES],
+        scan_ids: [0; FRAMES],
+        state: [0.0; STATE_DIM],
+    };
+}
+
 /// One n-step transition (s_t, a_t, R_t, γ^k, s_{t+k}), k ≤ n, assembled on the actor.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -60,6 +69,20 @@ pub struct Transition {
     pub priority: f32,
     /// k, the number of rewards summed into `reward`.
     pub steps: u32,
+}
+
+impl Transition {
+    /// All zeros (and no priority).
+    pub const ZERO: Transition = Transition {
+        obs: Observation::ZERO,
+        next_obs: Observation::ZERO,
+        action: [0.0; ACTION_DIM],
+        action_index: 0,
+        reward: 0.0,
+        discount: 0.0,
+        priority: NO_PRIORITY,
+        steps: 0,
+    };
 }
 
 /// Flag of [`TransitionBatch::flags`]: the last batch of the actor's lockstep round.
@@ -108,6 +131,10 @@ pub struct WeightsHeader {
     pub round: u64,
     /// Number of `f32` in the payload.
     pub len: u64,
+    /// The curriculum's current crowd size: actors use it for their next episodes.
+    pub pedestrians: u32,
+    /// The curriculum stage (0 without a curriculum).
+    pub stage: u32,
 }
 
 /// How an episode ended. Carried as `u32` on the wire.
@@ -368,7 +395,7 @@ mod tests {
         assert_eq!(align_of::<Transition>(), 8);
         assert_eq!(size_of::<TransitionBatch>(), 56 + TRANSITIONS_PER_BATCH * 4448);
         assert_eq!(align_of::<TransitionBatch>(), 8);
-        assert_eq!(size_of::<WeightsHeader>(), 48);
+        assert_eq!(size_of::<WeightsHeader>(), 56);
         assert_eq!(size_of::<EpisodeStats>(), 64);
         assert_eq!(size_of::<SampleRequest>(), 32);
         assert_eq!(size_of::<SampleResponseHeader>(), 32);

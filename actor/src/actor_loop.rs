@@ -1,0 +1,649 @@
+//! The actor process: K environments stepped together under one batched forward pass of the
+//! current network, exploring (ε-greedy for DQN, Ornstein–Uhlenbeck noise for DDPG), sending
+//! n-step transitions to the replay server, pulling new weights without blocking, and
+//! publishing every finished episode.
+//!
+//! One vector step:
+//! 1. one forward pass over the K current observations;
+//! 2. per environment: transitions that waited for Q(s') get their initial priority
+//!    |R + γ^k max_a Q(s', a) − Q(s, a)| (Ape-X) and go out; an action is chosen; the env steps;
+//!    the n-step buffer emits what is complete; a finished episode is published and reset.
+//!
+//! Every episode is a pure function of (run seed, actor, env, episode number, policy): both the
+//! scenario and the exploration draws are seeded from those coordinates.
+//!
+//! Lockstep mode: each round the actor runs exactly `steps_per_round` env steps, marks its last
+//! batch END_OF_ROUND, and waits for the weights that close the round.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::PortFactory as _;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use serde::Serialize;
+
+use crate::env::Env;
+use crate::nstep::{Ending, NStepBuffer, Step};
+use crate::robot::{ActionGrid, Command};
+use throng_shared::config::{Algorithm, Config, EpsilonSchedule};
+use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork, device};
+use throng_shared::run::RunDir;
+use throng_shared::seed::{Rng, Stream, derive};
+use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
+use throng_shared::weights;
+use throng_shared::wire::{
+    ACTION_DIM, END_OF_ROUND, EpisodeStats, LAYOUT_VERSION, NO_ACTION_INDEX, NO_PRIORITY,
+    Transition, TransitionBatch, WeightsHeader,
+};
+
+/// Who this actor is within the run.
+#[derive(Debug, Clone)]
+pub struct ActorIdentity {
+    /// 0-based index.
+    pub actor_id: u32,
+    /// Actors in the run (for the Ape-X ε schedule).
+    pub actors: u32,
+    /// Distinguishes restarts of the same actor (restarts its batch sequence).
+    pub incarnation: u64,
+}
+
+/// The counters an actor reports (and writes to `reports/actor-<id>.json` at exit).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ActorReport {
+    /// The actor.
+    pub actor_id: u32,
+    /// Its incarnation.
+    pub incarnation: u64,
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Episodes that reached the waypoint.
+    pub successes: u64,
+    /// Transitions handed to the transitions service (sealed into numbered batches).
+    pub transitions_sent: u64,
+    /// Batches sealed.
+    pub batches_sent: u64,
+    /// Transitions dropped because the retry buffer overflowed while no replay server listened.
+    pub transitions_dropped: u64,
+    /// Weights versions loaded.
+    pub weights_loaded: u64,
+    /// Weights messages refused (wrong layout, length or checksum).
+    pub weights_rejected: u64,
+    /// The version acting at exit.
+    pub weights_version: u64,
+    /// Mean number of versions the acting weights were behind when new ones were pulled.
+    pub mean_weights_lag: f64,
+    /// Seconds spent blocked sending (back-pressure).
+    pub send_wait: f64,
+    /// Env steps per second over the run.
+    pub steps_per_second: f64,
+    /// Lockstep rounds completed.
+    pub rounds: u64,
+}
+
+/// The network the actor acts with.
+enum ActingNetwork {
+    Q(QNetwork, ActionGrid),
+    Policy(PolicyNetwork),
+}
+
+impl ActingNetwork {
+    fn new(config: &Config, device: &Device) -> Self {
+        let spec = NetworkSpec::acting(config);
+        match config.run.algorithm {
+            Algorithm::Dqn => ActingNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot)),
+            Algorithm::Ddpg => ActingNetwork::Policy(PolicyNetwork::new(&spec, device)),
+        }
+    }
+
+    fn layout_id(&self) -> u64 {
+        match self {
+            ActingNetwork::Q(q, _) => weights::layout_id(q),
+            ActingNetwork::Policy(mu) => weights::layout_id(mu),
+        }
+    }
+
+    /// Loads `values`; on a length mismatch keeps the old parameters.
+    fn load(&mut self, values: &[f32]) -> Result<(), weights::WeightsError> {
+        // The swap dance: `unflatten` consumes the module, so take it out and put back
+        // whichever comes out (the new one, or the old one on error).
+        match self {
+            ActingNetwork::Q(q, _) => {
+                let old = std::mem::replace(q, q.clone());
+                *q = weights::unflatten(old, values)?;
+            }
+            ActingNetwork::Policy(mu) => {
+                let old = std::mem::replace(mu, mu.clone());
+                *mu = weights::unflatten(old, values)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One forward pass; `out` receives `[batch, outputs]` row-major.
+    fn forward(&self, batch: &ObservationBatch, device: &Device, out: &mut Vec<f32>) {
+        let (scans, state) = batch.to_tensors(device);
+        let result = match self {
+            ActingNetwork::Q(q, _) => q.forward(scans, state),
+            ActingNetwork::Policy(mu) => mu.forward(scans, state),
+        };
+        out.clear();
+        out.extend(result.into_data().iter::<f32>());
+    }
+}
+
+/// Ornstein–Uhlenbeck noise for one environment, in units of the velocity limits.
+#[derive(Debug, Clone)]
+struct OuNoise {
+    state: [f64; ACTION_DIM],
+}
+
+/// Batches transitions into numbered `TransitionBatch`es and sends them, holding what no
+/// replay server could take in a bounded retry buffer.
+struct TransitionSender {
+    publisher: Publisher<Ipc, TransitionBatch, ()>,
+    service: PortFactory<Ipc, TransitionBatch, ()>,
+    staging: Box<TransitionBatch>,
+    retry: VecDeque<Box<TransitionBatch>>,
+    retry_capacity: usize,
+    sequence: u64,
+    sealed: u64,
+    report_dropped: u64,
+    send_wait: Duration,
+}
+
+impl TransitionSender {
+    fn push(&mut self, transition: Transition, policy_version: u64, round: u64) -> Result<()> {
+        let b = &mut self.staging;
+        b.transitions[b.len as usize] = transition;
+        b.len += 1;
+        if b.len as usize == b.transitions.len() {
+            self.seal_and_send(0, policy_version, round)?;
+        }
+        Ok(())
+    }
+
+    /// Numbers the staging batch and sends it, or queues a copy when no replay server listens
+    /// (or older batches still wait).
+    fn seal_and_send(&mut self, flags: u32, policy_version: u64, round: u64) -> Result<()> {
+        let b = &mut self.staging;
+        b.flags = flags;
+        b.sequence = self.sequence;
+        b.sent_before = self.sealed;
+        b.policy_version = policy_version;
+        b.round = round;
+        self.sequence += 1;
+        self.sealed += u64::from(b.len);
+        self.drain()?;
+        if self.retry.is_empty() && self.listening() {
+            send(&self.publisher, &self.staging, &mut self.send_wait)?;
+        } else {
+            self.retry.push_back(self.staging.clone());
+            // Bounded: beyond the capacity the oldest queued batches are dropped and counted
+            // (the replay server sees the gap in their sequence and counts them lost too).
+            let mut held: usize = self.retry.iter().map(|b| b.len as usize).sum();
+            while held > self.retry_capacity {
+                if let Some(dropped) = self.retry.pop_front() {
+                    held -= dropped.len as usize;
+                    self.report_dropped += u64::from(dropped.len);
+                }
+            }
+        }
+        self.staging.len = 0;
+        Ok(())
+    }
+
+    fn listening(&self) -> bool {
+        self.service.dynamic_config().number_of_subscribers() > 0
+    }
+
+    /// Sends queued batches, oldest first, while a replay server is subscribed.
+    fn drain(&mut self) -> Result<()> {
+        while let Some(batch) = self.retry.front() {
+            if !self.listening() {
+                return Ok(());
+            }
+            send(&self.publisher, batch, &mut self.send_wait)?;
+            self.retry.pop_front();
+        }
+        Ok(())
+    }
+}
+
+/// Copies `batch` into shared memory and sends it, blocking while the subscriber's buffer is
+/// full (back-pressure); the time blocked is added to `wait`.
+fn send(
+    publisher: &Publisher<Ipc, TransitionBatch, ()>,
+    batch: &TransitionBatch,
+    wait: &mut Duration,
+) -> Result<()> {
+    let start = Instant::now();
+    let sample = publisher.loan_uninit().context("loaning a transitions sample")?;
+    let delivered = sample.write_payload(*batch).send().context("sending transitions")?;
+    *wait += start.elapsed();
+    if delivered == 0 {
+        // The subscriber left between the check and the send: the replay server counts the
+        // batch as lost by its sequence gap when it comes back.
+        tracing::warn!("a transitions batch found no subscriber");
+    }
+    Ok(())
+}
+
+/// The actor: environments, network, exploration and services.
+pub struct Actor {
+    config: Config,
+    identity: ActorIdentity,
+    run_dir: RunDir,
+    device: Device,
+    network: ActingNetwork,
+    layout_id: u64,
+    envs: Vec<Env>,
+    episode: Vec<u64>,
+    explore_rng: Vec<Rng>,
+    noise: Vec<OuNoise>,
+    nstep: Vec<NStepBuffer>,
+    /// Transitions whose next observation is env i's current one, with Q(s, a): they get
+    /// their priority from the next forward pass.
+    awaiting: Vec<Vec<(Transition, f32)>>,
+    batch: ObservationBatch,
+    outputs: Vec<f32>,
+    version: u64,
+    pedestrians: usize,
+    round: u64,
+    report: ActorReport,
+    lag_sum: f64,
+    lag_count: u64,
+}
+
+impl Actor {
+    /// An actor of the run; its environments are reset to their first episodes.
+    pub fn new(config: &Config, identity: ActorIdentity, run_dir: RunDir) -> Self {
+        let device = device(throng_shared::config::Backend::Flex);
+        let network = ActingNetwork::new(config, &device);
+        let k = config.actor.envs;
+        let mut actor = Self {
+            layout_id: network.layout_id(),
+            network,
+            device,
+            envs: (0..k).map(|_| Env::new(config)).collect(),
+            episode: vec![0; k],
+            explore_rng: vec![Rng::new(0); k],
+            noise: vec![OuNoise { state: [0.0; ACTION_DIM] }; k],
+            nstep: (0..k).map(|_| NStepBuffer::new(config.n_step(), config.gamma())).collect(),
+            awaiting: (0..k).map(|_| Vec::with_capacity(config.n_step() + 1)).collect(),
+            batch: ObservationBatch::for_config(config),
+            outputs: Vec::new(),
+            version: 0,
+            pedestrians: config.scenario.pedestrians,
+            round: 0,
+            report: ActorReport {
+                actor_id: identity.actor_id,
+                incarnation: identity.incarnation,
+                ..ActorReport::default()
+            },
+            lag_sum: 0.0,
+            lag_count: 0,
+            config: config.clone(),
+            identity,
+            run_dir,
+        };
+        for i in 0..k {
+            actor.start_episode(i);
+        }
+        actor
+    }
+
+    fn start_episode(&mut self, i: usize) {
+        let seed = self.config.run.seed;
+        let coords = [u64::from(self.identity.actor_id), i as u64, self.episode[i]];
+        self.envs[i].set_pedestrians(self.pedestrians);
+        self.envs[i].reset(derive(seed, Stream::Episode, &coords));
+        self.explore_rng[i] = Rng::new(derive(seed, Stream::Exploration, &coords));
+        self.noise[i].state = [0.0; ACTION_DIM];
+    }
+
+    /// ε of this actor now (DQN).
+    pub fn epsilon(&self) -> f64 {
+        let x = &self.config.exploration;
+        match x.schedule {
+            EpsilonSchedule::ApeX => {
+                let n = self.identity.actors.max(1);
+                let i = f64::from(self.identity.actor_id);
+                let spread = if n > 1 { i / f64::from(n - 1) } else { 0.0 };
+                x.base.powf(1.0 + x.alpha * spread)
+            }
+            EpsilonSchedule::Linear => {
+                let frac = (self.report.env_steps as f64 / x.linear_steps.max(1) as f64).min(1.0);
+                x.linear_start + (x.linear_end - x.linear_start) * frac
+            }
+        }
+    }
+
+    /// σ of the exploration noise now (DDPG).
+    fn noise_sigma(&self) -> f64 {
+        let d = &self.config.ddpg;
+        let frac = (self.report.env_steps as f64 / d.ou_decay_steps.max(1) as f64).min(1.0);
+        d.ou_sigma + (d.ou_sigma_min - d.ou_sigma) * frac
+    }
+
+    /// The exploration rate reported with episodes: ε, or the noise σ.
+    fn exploration(&self) -> f64 {
+        match self.config.run.algorithm {
+            Algorithm::Dqn => self.epsilon(),
+            Algorithm::Ddpg => self.noise_sigma(),
+        }
+    }
+
+    /// Applies a weights message; refused ones are counted and the old weights kept.
+    fn apply_weights(&mut self, header: &WeightsHeader, values: &[f32]) -> bool {
+        if let Err(e) = weights::verify(header, values, self.layout_id).and_then(|()| self.network.load(values)) {
+            self.report.weights_rejected += 1;
+            tracing::warn!("refused weights version {}: {e}", header.version);
+            return false;
+        }
+        if self.version > 0 {
+            self.lag_sum += header.version.saturating_sub(self.version) as f64;
+            self.lag_count += 1;
+        }
+        self.version = header.version;
+        self.pedestrians = header.pedestrians as usize;
+        self.report.weights_loaded += 1;
+        self.report.weights_version = header.version;
+        true
+    }
+
+    /// Takes the newest weights waiting on `subscriber`, if any. Returns the round it closes.
+    fn poll_weights(&mut self, subscriber: &Subscriber<Ipc, [f32], WeightsHeader>) -> Result<Option<u64>> {
+        let mut newest = None;
+        while let Some(sample) = subscriber.receive().context("receiving weights")? {
+            newest = Some(sample);
+        }
+        if let Some(sample) = newest {
+            let header = *sample.user_header();
+            if header.version != self.version && self.apply_weights(&header, sample.payload()) {
+                return Ok(Some(header.round));
+            }
+        }
+        Ok(None)
+    }
+
+    /// One step of every environment (see the module docs).
+    fn vector_step(&mut self, sender: &mut TransitionSender, episodes: &Publisher<Ipc, EpisodeStats, ()>) -> Result<()> {
+        self.batch.clear();
+        for env in &self.envs {
+            self.batch.push(env.observation());
+        }
+        self.network.forward(&self.batch, &self.device, &mut self.outputs);
+        let width = self.outputs.len() / self.envs.len();
+        let epsilon = self.epsilon();
+        let sigma = self.noise_sigma();
+        let initial_priorities = self.config.actor.initial_priorities;
+        let (theta, limits) = (self.config.ddpg.ou_theta, self.config.robot.clone());
+
+        for i in 0..self.envs.len() {
+            let row = &self.outputs[i * width..(i + 1) * width];
+            let (command, action_index, q_taken) = match &self.network {
+                ActingNetwork::Q(_, grid) => {
+                    let max_q = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    for (mut t, q) in self.awaiting[i].drain(..) {
+                        t.priority = (t.reward + t.discount * max_q - q).abs();
+                        sender.push(t, self.version, self.round)?;
+                    }
+                    let rng = &mut self.explore_rng[i];
+                    let index = if rng.chance(epsilon) {
+                        rng.below(grid.len() as u64) as usize
+                    } else {
+                        argmax(row)
+                    };
+                    (grid.command(index), index as u32, row[index])
+                }
+                ActingNetwork::Policy(_) => {
+                    let rng = &mut self.explore_rng[i];
+                    let noise = &mut self.noise[i].state;
+                    let mut action = [0f32; ACTION_DIM];
+                    for (d, a) in action.iter_mut().enumerate().take(width) {
+                        noise[d] += -theta * noise[d] + sigma * rng.normal();
+                        *a = (f64::from(row[d]) + noise[d]).clamp(-1.0, 1.0) as f32;
+                    }
+                    (Command::from_normalized(&action, &limits), NO_ACTION_INDEX, 0.0)
+                }
+            };
+
+            let obs = *self.envs[i].observation();
+            let result = self.envs[i].step(command);
+            self.report.env_steps += 1;
+            let ending = result.outcome.map(|_| if result.terminal() { Ending::Terminal } else { Ending::Truncated });
+            let step = Step {
+                obs,
+                action: command.normalized(&limits),
+                action_index,
+                reward: result.reward,
+                q_taken,
+            };
+            let discrete = action_index != NO_ACTION_INDEX;
+            let (awaiting, version, round) = (&mut self.awaiting[i], self.version, self.round);
+            let mut send_error = None;
+            self.nstep[i].push(step, self.envs[i].observation(), ending, |mut t, q| {
+                if !(discrete && initial_priorities) {
+                    t.priority = NO_PRIORITY;
+                } else if t.discount == 0.0 {
+                    t.priority = (t.reward - q).abs();
+                } else if ending.is_none() {
+                    awaiting.push((t, q));
+                    return;
+                }
+                // A timeout's last state is never fed to the network: the replay server gives
+                // those transitions its current maximum priority.
+                if let Err(e) = sender.push(t, version, round) {
+                    send_error.get_or_insert(e);
+                }
+            });
+            if let Some(e) = send_error {
+                return Err(e);
+            }
+
+            if let Some(outcome) = result.outcome {
+                let s = *self.envs[i].summary();
+                self.report.episodes += 1;
+                if outcome == throng_shared::wire::Outcome::Success {
+                    self.report.successes += 1;
+                }
+                let stats = EpisodeStats {
+                    actor_id: self.identity.actor_id,
+                    env_id: i as u32,
+                    episode: self.episode[i],
+                    policy_version: self.version,
+                    outcome: outcome as u32,
+                    steps: s.steps,
+                    total_reward: s.total_reward as f32,
+                    duration: (f64::from(s.steps) * self.config.episode.step_time) as f32,
+                    path_length: s.path_length as f32,
+                    min_gap: s.min_gap.min(self.config.laser.max_range) as f32,
+                    discomfort_steps: s.discomfort_steps,
+                    pedestrians: s.pedestrians,
+                    exploration: self.exploration() as f32,
+                    reserved: 0,
+                };
+                episodes.send_copy(stats).context("publishing an episode")?;
+                self.episode[i] += 1;
+                self.start_episode(i);
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs until SIGINT/SIGTERM (or, in lockstep mode, the configured rounds), then flushes
+    /// what it holds and writes its report.
+    pub fn run(mut self, ns: &RunNamespace) -> Result<ActorReport> {
+        let name = format!("actor-{}", self.identity.actor_id);
+        let node = ns.node(&name)?;
+        let _janitor = Janitor::spawn(ns, &format!("{name}-janitor"), Duration::from_millis(50));
+        let transitions = services::open_transitions(&node, ns, &self.config)?;
+        let publisher = services::transitions_publisher(&transitions, ns)?;
+        let weights_service = services::open_weights(&node, ns, &self.config)?;
+        let weights_sub = weights_service.subscriber_builder().create().context("subscribing to weights")?;
+        let episodes_service = services::open_episodes(&node, ns, &self.config)?;
+        let episodes = episodes_service.publisher_builder().create().context("publishing episodes")?;
+        let mut staging: Box<TransitionBatch> = Box::new(TransitionBatch {
+            layout_version: LAYOUT_VERSION,
+            actor_id: self.identity.actor_id,
+            incarnation: self.identity.incarnation,
+            sequence: 0,
+            sent_before: 0,
+            policy_version: 0,
+            round: 0,
+            len: 0,
+            flags: 0,
+            transitions: [Transition::ZERO; throng_shared::wire::TRANSITIONS_PER_BATCH],
+        });
+        staging.len = 0;
+        let mut sender = TransitionSender {
+            publisher,
+            service: transitions,
+            staging,
+            retry: VecDeque::new(),
+            retry_capacity: self.config.actor.retry_buffer,
+            sequence: 0,
+            sealed: 0,
+            report_dropped: 0,
+            send_wait: Duration::ZERO,
+        };
+
+        // Act only with the learner's weights: wait for the first version (history 1 delivers
+        // the current one to a late or restarted actor).
+        tracing::info!("waiting for weights");
+        while self.version == 0 {
+            if node.wait(Duration::from_millis(20)).is_err() {
+                return self.finish(&mut sender);
+            }
+            self.poll_weights(&weights_sub)?;
+        }
+        tracing::info!(version = self.version, epsilon = self.epsilon(), envs = self.envs.len(), "acting");
+
+        let started = Instant::now();
+        let mut last_log = Instant::now();
+        let k = self.envs.len() as u64;
+        let poll_every = self.config.actor.weights_poll_steps.max(1);
+        let lockstep = self.config.lockstep.clone();
+        let mut vector_steps: u64 = 0;
+        'outer: loop {
+            if lockstep.enabled {
+                self.round += 1;
+                for _ in 0..lockstep.steps_per_round.div_ceil(k) {
+                    self.vector_step(&mut sender, &episodes)?;
+                }
+                sender.seal_and_send(END_OF_ROUND, self.version, self.round)?;
+                self.report.rounds = self.round;
+                if lockstep.rounds > 0 && self.round >= lockstep.rounds {
+                    break;
+                }
+                // Wait for the weights that close this round.
+                loop {
+                    if node.wait(Duration::from_millis(1)).is_err() {
+                        break 'outer;
+                    }
+                    sender.drain()?;
+                    if let Some(round) = self.poll_weights(&weights_sub)?
+                        && round >= self.round
+                    {
+                        break;
+                    }
+                }
+            } else {
+                if node.wait(Duration::ZERO).is_err() {
+                    break;
+                }
+                if vector_steps % poll_every == 0 {
+                    self.poll_weights(&weights_sub)?;
+                }
+                self.vector_step(&mut sender, &episodes)?;
+                if !sender.retry.is_empty() {
+                    sender.drain()?;
+                }
+                vector_steps += 1;
+            }
+            if last_log.elapsed() >= Duration::from_secs(5) {
+                last_log = Instant::now();
+                let rate = self.report.env_steps as f64 / started.elapsed().as_secs_f64();
+                tracing::info!(
+                    env_steps = self.report.env_steps,
+                    steps_per_s = rate.round(),
+                    sent = sender.sealed,
+                    episodes = self.report.episodes,
+                    weights = self.version,
+                    "progress"
+                );
+            }
+        }
+        self.report.steps_per_second = self.report.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        self.finish(&mut sender)
+    }
+
+    /// Sends what is held (in lockstep mode the round's batches went already) and writes the
+    /// report.
+    fn finish(mut self, sender: &mut TransitionSender) -> Result<ActorReport> {
+        if sender.staging.len > 0 {
+            sender.seal_and_send(0, self.version, self.round)?;
+        }
+        // A last (possibly empty) batch tells the replay server how many were sent in all, so
+        // it can count any lost at the end too.
+        sender.seal_and_send(0, self.version, self.round)?;
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while !sender.retry.is_empty() && Instant::now() < deadline {
+            sender.drain()?;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let unsent: u64 = sender.retry.iter().map(|b| u64::from(b.len)).sum();
+        if unsent > 0 {
+            tracing::warn!("{unsent} transitions could not be delivered before exit");
+        }
+        self.report.transitions_sent = sender.sealed;
+        self.report.batches_sent = sender.sequence;
+        self.report.transitions_dropped = sender.report_dropped + unsent;
+        self.report.send_wait = sender.send_wait.as_secs_f64();
+        self.report.mean_weights_lag = if self.lag_count > 0 { self.lag_sum / self.lag_count as f64 } else { 0.0 };
+        let name = format!("actor-{}", self.identity.actor_id);
+        self.run_dir
+            .write_report(&name, &self.report)
+            .with_context(|| format!("writing {}", self.run_dir.report_file(&name).display()))?;
+        tracing::info!(
+            env_steps = self.report.env_steps,
+            sent = self.report.transitions_sent,
+            dropped = self.report.transitions_dropped,
+            weights_loaded = self.report.weights_loaded,
+            "actor done"
+        );
+        Ok(self.report)
+    }
+}
+
+/// Index of the largest value (the first of equals).
+fn argmax(values: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in values.iter().enumerate() {
+        if v > values[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// Checks the actor's arguments against the configuration.
+pub fn check_identity(config: &Config, identity: &ActorIdentity) -> Result<()> {
+    if identity.actors == 0 || identity.actor_id >= identity.actors {
+        bail!("actor id {} is not below the actor count {}", identity.actor_id, identity.actors);
+    }
+    if identity.actors as usize > config.services.max_actors {
+        bail!(
+            "{} actors exceed services.max_actors = {}",
+            identity.actors,
+            config.services.max_actors
+        );
+    }
+    Ok(())
+}

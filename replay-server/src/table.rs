@@ -1,0 +1,757 @@
+//! The replay table: a capacity-bounded FIFO of n-step transitions with prioritized
+//! (Schaul et al. 2016) or uniform sampling.
+//!
+//! - Prioritized: P(i) = p_i^α / Σ_k p_k^α, sampled stratified (one draw per equal slice of the
+//!   total mass); importance weights w_i = (N·P(i))^−β divided by the largest possible weight,
+//!   (N·P_min)^−β, which leaves w_i = (p_i^α / min_k p_k^α)^−β. New transitions take the
+//!   priority their actor computed (Ape-X), or the largest priority seen so far; every priority
+//!   gets ε added before α is applied.
+//! - Keys are (generation << 32 | slot): a slot's generation grows each time it is reused, so
+//!   a priority update that arrives after its transition was evicted is recognised as stale and
+//!   ignored (and counted) instead of changing whichever transition took the slot.
+//! - Compact storage: ranges stay u16 millimetres, and every scan is stored once however many
+//!   transitions refer to it (consecutive observations share FRAMES − 1 scans, and an n-step
+//!   transition's next observation is a later transition's observation). Scans are found by
+//!   the ids the actors give them, compared in full before they are shared, and reference-
+//!   counted so that evicting a transition frees what nothing else uses.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use crate::blocks::BlockVec;
+use crate::sum_tree::SumTree;
+use throng_shared::config::{ReplayConfig, TableKind};
+use throng_shared::seed::Rng;
+use throng_shared::wire::{ACTION_DIM, FRAMES, MAX_BEAMS, STATE_DIM, Transition};
+
+/// Slots per storage block (a snapshot copies at most a block per write).
+const SLOTS_PER_BLOCK: usize = 1024;
+/// Scans per storage block.
+const SCANS_PER_BLOCK: usize = 64;
+/// References of one transition to the scan store: its observation's frames, then its next
+/// observation's.
+const SCAN_REFS: usize = 2 * FRAMES;
+
+/// One stored transition (its scans live in the scan store).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Slot {
+    /// Scan-store entries: the observation's frames, then the next observation's.
+    pub scans: [u32; SCAN_REFS],
+    /// s_t's state vector.
+    pub obs_state: [f32; STATE_DIM],
+    /// s_{t+k}'s state vector.
+    pub next_state: [f32; STATE_DIM],
+    /// a_t.
+    pub action: [f32; ACTION_DIM],
+    /// The discrete action's index.
+    pub action_index: u32,
+    /// R_t.
+    pub reward: f32,
+    /// γ^k or 0.
+    pub discount: f32,
+    /// k.
+    pub steps: u32,
+    /// Times this slot has been written.
+    pub generation: u32,
+    /// p^α as held in the sum tree.
+    pub priority: f64,
+}
+
+/// A hasher for keys that are already well-mixed 64-bit values (the actors' scan ids).
+#[derive(Default)]
+pub struct IdHasher(u64);
+
+impl Hasher for IdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 << 8) ^ u64::from(b);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = v;
+    }
+}
+
+/// The scans, each once, with reference counts.
+#[derive(Debug, Clone)]
+pub struct ScanStore {
+    beams: usize,
+    /// `beams` u16 per entry.
+    pub data: BlockVec<u16>,
+    /// The id of each entry.
+    pub ids: BlockVec<u64>,
+    refs: Vec<u32>,
+    free: Vec<u32>,
+    index: HashMap<u64, u32, BuildHasherDefault<IdHasher>>,
+}
+
+impl ScanStore {
+    fn new(beams: usize) -> Self {
+        Self {
+            beams,
+            data: BlockVec::new(beams * SCANS_PER_BLOCK),
+            ids: BlockVec::new(SCANS_PER_BLOCK),
+            refs: Vec::new(),
+            free: Vec::new(),
+            index: HashMap::default(),
+        }
+    }
+
+    /// The entry holding scan `id` with ranges `ranges`, shared if present, new otherwise.
+    fn acquire(&mut self, id: u64, ranges: &[u16]) -> u32 {
+        if let Some(&entry) = self.index.get(&id)
+            && self.get(entry) == ranges
+        {
+            self.refs[entry as usize] += 1;
+            return entry;
+        }
+        let entry = match self.free.pop() {
+            Some(entry) => {
+                self.data.slice_mut(entry as usize * self.beams, self.beams).copy_from_slice(ranges);
+                *self.ids.get_mut(entry as usize) = id;
+                entry
+            }
+            None => {
+                let entry = self.refs.len() as u32;
+                for &r in ranges {
+                    self.data.push(r);
+                }
+                self.ids.push(id);
+                self.refs.push(0);
+                entry
+            }
+        };
+        self.refs[entry as usize] = 1;
+        // An id already indexed with other ranges (an actor restarted with the same ids) keeps
+        // its entry; this one is then stored unshared.
+        self.index.entry(id).or_insert(entry);
+        entry
+    }
+
+    fn release(&mut self, entry: u32) {
+        let e = entry as usize;
+        self.refs[e] -= 1;
+        if self.refs[e] == 0 {
+            let id = *self.ids.get(e);
+            if self.index.get(&id) == Some(&entry) {
+                self.index.remove(&id);
+            }
+            self.free.push(entry);
+        }
+    }
+
+    /// The ranges of `entry`.
+    pub fn get(&self, entry: u32) -> &[u16] {
+        self.data.slice(entry as usize * self.beams, self.beams)
+    }
+
+    /// Entries in use.
+    pub fn live(&self) -> usize {
+        self.refs.len() - self.free.len()
+    }
+
+    fn bytes(&self) -> usize {
+        self.data.bytes()
+            + self.ids.bytes()
+            + self.refs.capacity() * 4
+            + self.free.capacity() * 4
+            + self.index.capacity() * (8 + 4 + 1)
+    }
+}
+
+/// One sampled transition: where it is, its key and its importance weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sampled {
+    /// The slot.
+    pub slot: usize,
+    /// The key for priority updates.
+    pub key: u64,
+    /// The importance weight.
+    pub weight: f32,
+}
+
+/// Counters of the table.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct TableCounters {
+    /// Transitions inserted.
+    pub inserted: u64,
+    /// Transitions evicted.
+    pub evicted: u64,
+    /// Transitions sampled.
+    pub sampled: u64,
+    /// Priority updates applied.
+    pub priority_updates: u64,
+    /// Priority updates ignored as stale.
+    pub stale_updates: u64,
+}
+
+/// The table.
+#[derive(Debug, Clone)]
+pub struct Table {
+    kind: TableKind,
+    capacity: usize,
+    alpha: f64,
+    epsilon: f64,
+    beams: usize,
+    slots: BlockVec<Slot>,
+    /// The next slot to write (the oldest one once full).
+    cursor: usize,
+    scans: ScanStore,
+    tree: SumTree,
+    max_priority: f64,
+    rng: Rng,
+    counters: TableCounters,
+}
+
+impl Table {
+    /// An empty table of `config` for scans of `beams` beams, sampling from `seed`.
+    pub fn new(config: &ReplayConfig, beams: usize, seed: u64) -> Self {
+        Self {
+            kind: config.table,
+            capacity: config.capacity,
+            alpha: config.alpha,
+            epsilon: config.priority_epsilon,
+            beams,
+            slots: BlockVec::new(SLOTS_PER_BLOCK),
+            cursor: 0,
+            scans: ScanStore::new(beams),
+            tree: SumTree::new(if config.table == TableKind::Prioritized { config.capacity } else { 1 }),
+            max_priority: 1.0,
+            rng: Rng::new(seed),
+            counters: TableCounters::default(),
+        }
+    }
+
+    /// Transitions held.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Whether the table is empty.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// The capacity.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> TableCounters {
+        self.counters
+    }
+
+    /// Bytes the table holds (storage, tree and index).
+    pub fn bytes(&self) -> usize {
+        self.slots.bytes() + self.scans.bytes() + self.tree.size() * 2 * 2 * 8
+    }
+
+    /// Scan-store entries in use.
+    pub fn live_scans(&self) -> usize {
+        self.scans.live()
+    }
+
+    /// Stores a (validated) transition, evicting the oldest when full; returns its key.
+    pub fn insert(&mut self, t: &Transition) -> u64 {
+        let mut scans = [0u32; SCAN_REFS];
+        let frames = t.obs.scans.iter().zip(&t.obs.scan_ids).chain(t.next_obs.scans.iter().zip(&t.next_obs.scan_ids));
+        for (entry, (ranges, &id)) in scans.iter_mut().zip(frames) {
+            *entry = self.scans.acquire(id, &ranges[..self.beams]);
+        }
+        let raw = if t.priority >= 0.0 {
+            f64::from(t.priority) + self.epsilon
+        } else {
+            self.max_priority
+        };
+        self.max_priority = self.max_priority.max(raw);
+        let priority = raw.powf(self.alpha);
+        let mut slot = Slot {
+            scans,
+            obs_state: t.obs.state,
+            next_state: t.next_obs.state,
+            action: t.action,
+            action_index: t.action_index,
+            reward: t.reward,
+            discount: t.discount,
+            steps: t.steps,
+            generation: 0,
+            priority,
+        };
+        let index = self.cursor;
+        if self.slots.len() < self.capacity {
+            self.slots.push(slot);
+        } else {
+            let old = *self.slots.get(index);
+            for entry in old.scans {
+                self.scans.release(entry);
+            }
+            slot.generation = old.generation.wrapping_add(1);
+            *self.slots.get_mut(index) = slot;
+            self.counters.evicted += 1;
+        }
+        if self.kind == TableKind::Prioritized {
+            self.tree.set(index, priority);
+        }
+        self.cursor = (self.cursor + 1) % self.capacity;
+        self.counters.inserted += 1;
+        key(index, slot.generation)
+    }
+
+    /// Draws `n` transitions with importance exponent `beta` into `out` (cleared first). The
+    /// table must not be empty.
+    pub fn sample(&mut self, n: usize, beta: f64, out: &mut Vec<Sampled>) {
+        out.clear();
+        let size = self.len();
+        assert!(size > 0, "sampling an empty table");
+        match self.kind {
+            TableKind::Uniform => {
+                for _ in 0..n {
+                    let slot = self.rng.below(size as u64) as usize;
+                    out.push(Sampled {
+                        slot,
+                        key: key(slot, self.slots.get(slot).generation),
+                        weight: 1.0,
+                    });
+                }
+            }
+            TableKind::Prioritized => {
+                let total = self.tree.total();
+                let min = self.tree.min();
+                let segment = total / n as f64;
+                for j in 0..n {
+                    let mass = ((j as f64 + self.rng.uniform()) * segment).min(total * (1.0 - 1e-15));
+                    let slot = self.tree.find(mass).min(size - 1);
+                    let p = self.tree.get(slot);
+                    out.push(Sampled {
+                        slot,
+                        key: key(slot, self.slots.get(slot).generation),
+                        weight: (p / min).powf(-beta) as f32,
+                    });
+                }
+            }
+        }
+        self.counters.sampled += n as u64;
+    }
+
+    /// Writes the transition in `slot` into `out` (ranges past the configured beams are 0).
+    pub fn fill(&self, slot: usize, out: &mut Transition) {
+        let s = self.slots.get(slot);
+        let (obs_refs, next_refs) = s.scans.split_at(FRAMES);
+        for (frame, &entry) in out.obs.scans.iter_mut().zip(obs_refs) {
+            frame[..self.beams].copy_from_slice(self.scans.get(entry));
+            frame[self.beams..MAX_BEAMS].fill(0);
+        }
+        for (frame, &entry) in out.next_obs.scans.iter_mut().zip(next_refs) {
+            frame[..self.beams].copy_from_slice(self.scans.get(entry));
+            frame[self.beams..MAX_BEAMS].fill(0);
+        }
+        for (id, &entry) in out.obs.scan_ids.iter_mut().zip(obs_refs) {
+            *id = *self.scans.ids.get(entry as usize);
+        }
+        for (id, &entry) in out.next_obs.scan_ids.iter_mut().zip(next_refs) {
+            *id = *self.scans.ids.get(entry as usize);
+        }
+        out.obs.state = s.obs_state;
+        out.next_obs.state = s.next_state;
+        out.action = s.action;
+        out.action_index = s.action_index;
+        out.reward = s.reward;
+        out.discount = s.discount;
+        out.steps = s.steps;
+        out.priority = (s.priority.powf(1.0 / self.alpha.max(f64::MIN_POSITIVE))) as f32;
+    }
+
+    /// Sets the priority of the transition under `key` to |δ| = `priority` (plus ε, to the α).
+    /// Returns false, changing nothing, when the key is stale.
+    pub fn update_priority(&mut self, key: u64, priority: f32) -> bool {
+        let (slot, generation) = split_key(key);
+        if slot >= self.len() || self.slots.get(slot).generation != generation || !priority.is_finite() {
+            self.counters.stale_updates += 1;
+            return false;
+        }
+        let raw = f64::from(priority.abs()) + self.epsilon;
+        self.max_priority = self.max_priority.max(raw);
+        let p = raw.powf(self.alpha);
+        self.slots.get_mut(slot).priority = p;
+        if self.kind == TableKind::Prioritized {
+            self.tree.set(slot, p);
+        }
+        self.counters.priority_updates += 1;
+        true
+    }
+
+    /// Runs the sum tree's drift guard; returns whether it had to rebuild.
+    pub fn repair_drift(&mut self) -> bool {
+        self.kind == TableKind::Prioritized && self.tree.repair_drift(1e-9)
+    }
+
+    /// The stored slots, oldest first.
+    pub fn slots_oldest_first(&self) -> impl Iterator<Item = &Slot> {
+        let n = self.len();
+        let start = if n < self.capacity { 0 } else { self.cursor };
+        (0..n).map(move |i| self.slots.get((start + i) % n))
+    }
+
+    /// Priority (p^α) of `slot`.
+    pub fn priority(&self, slot: usize) -> f64 {
+        self.slots.get(slot).priority
+    }
+
+    /// A copy that shares storage blocks until either side writes (see [`BlockVec`]).
+    pub fn freeze(&self) -> Frozen {
+        Frozen {
+            slots: self.slots.clone(),
+            scans: self.scans.data.clone(),
+            scan_ids: self.scans.ids.clone(),
+            cursor: self.cursor,
+            max_priority: self.max_priority,
+            rng: self.rng.clone(),
+            counters: self.counters,
+        }
+    }
+
+    /// Rebuilds a table from a frozen copy (the derived parts: reference counts, free list,
+    /// index and sum tree, are recomputed).
+    pub fn thaw(config: &ReplayConfig, beams: usize, frozen: Frozen) -> Self {
+        let mut table = Self::new(config, beams, 0);
+        let entries = frozen.scan_ids.len();
+        let mut refs = vec![0u32; entries];
+        for slot in frozen.slots.iter() {
+            for &e in &slot.scans {
+                refs[e as usize] += 1;
+            }
+        }
+        let mut index = HashMap::default();
+        let mut free = Vec::new();
+        for (e, &count) in refs.iter().enumerate() {
+            if count == 0 {
+                free.push(e as u32);
+            } else {
+                index.entry(*frozen.scan_ids.get(e)).or_insert(e as u32);
+            }
+        }
+        // Reuse low entries first, as the live table would have.
+        free.reverse();
+        if table.kind == TableKind::Prioritized {
+            for (i, slot) in frozen.slots.iter().enumerate() {
+                table.tree.set(i, slot.priority);
+            }
+        }
+        table.slots = frozen.slots;
+        table.scans.data = frozen.scans;
+        table.scans.ids = frozen.scan_ids;
+        table.scans.refs = refs;
+        table.scans.free = free;
+        table.scans.index = index;
+        table.cursor = frozen.cursor;
+        table.max_priority = frozen.max_priority;
+        table.rng = frozen.rng;
+        table.counters = frozen.counters;
+        table
+    }
+}
+
+/// What a snapshot saves of a table.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Frozen {
+    /// The slots.
+    pub slots: BlockVec<Slot>,
+    /// The scan store's ranges.
+    pub scans: BlockVec<u16>,
+    /// The scan store's ids.
+    pub scan_ids: BlockVec<u64>,
+    /// The next slot to write.
+    pub cursor: usize,
+    /// Largest priority seen.
+    pub max_priority: f64,
+    /// The sampler's state.
+    pub rng: Rng,
+    /// The counters.
+    pub counters: TableCounters,
+}
+
+/// [`Frozen`] as read back from a snapshot: the same fields in the same order, as vectors.
+#[derive(Debug, serde::Deserialize)]
+#[allow(missing_docs)]
+pub struct FrozenVecs {
+    pub slots: Vec<Slot>,
+    pub scans: Vec<u16>,
+    pub scan_ids: Vec<u64>,
+    pub cursor: usize,
+    pub max_priority: f64,
+    pub rng: Rng,
+    pub counters: TableCounters,
+}
+
+impl FrozenVecs {
+    /// Into blocks laid out as a table for scans of `beams` beams lays them out.
+    pub fn into_frozen(self, beams: usize) -> Frozen {
+        Frozen {
+            slots: BlockVec::from_vec(SLOTS_PER_BLOCK, self.slots),
+            scans: BlockVec::from_vec(beams * SCANS_PER_BLOCK, self.scans),
+            scan_ids: BlockVec::from_vec(SCANS_PER_BLOCK, self.scan_ids),
+            cursor: self.cursor,
+            max_priority: self.max_priority,
+            rng: self.rng,
+            counters: self.counters,
+        }
+    }
+}
+
+fn key(slot: usize, generation: u32) -> u64 {
+    (u64::from(generation) << 32) | slot as u64
+}
+
+fn split_key(key: u64) -> (usize, u32) {
+    ((key & 0xffff_ffff) as usize, (key >> 32) as u32)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use throng_shared::config::Config;
+    use throng_shared::wire::{NO_PRIORITY, Observation};
+
+    /// A stream of transitions as an actor produces them: consecutive observations share scans.
+    pub(crate) struct Stream {
+        scans: Vec<[u16; MAX_BEAMS]>,
+        step: u64,
+        beams: usize,
+        seed: u64,
+    }
+
+    impl Stream {
+        pub(crate) fn new(seed: u64, beams: usize) -> Self {
+            Self {
+                scans: Vec::new(),
+                step: 0,
+                beams,
+                seed,
+            }
+        }
+
+        fn scan(&mut self, step: u64) -> ([u16; MAX_BEAMS], u64) {
+            while self.scans.len() as u64 <= step {
+                let mut rng = Rng::new(self.seed ^ (self.scans.len() as u64) << 20);
+                let mut s = [0u16; MAX_BEAMS];
+                for r in &mut s[..self.beams] {
+                    *r = rng.below(10_001) as u16;
+                }
+                self.scans.push(s);
+            }
+            (self.scans[step as usize], throng_shared::seed::mix64(self.seed.wrapping_mul(31) ^ step))
+        }
+
+        fn obs(&mut self, newest: u64) -> Observation {
+            let mut obs = Observation {
+                scans: [[0; MAX_BEAMS]; FRAMES],
+                scan_ids: [0; FRAMES],
+                state: [newest as f32; STATE_DIM],
+            };
+            for f in 0..FRAMES {
+                let step = (newest + f as u64).saturating_sub(FRAMES as u64 - 1);
+                let (s, id) = self.scan(step);
+                obs.scans[f] = s;
+                obs.scan_ids[f] = id;
+            }
+            obs
+        }
+
+        /// The next 3-step transition.
+        pub(crate) fn next(&mut self) -> Transition {
+            let t = self.step;
+            self.step += 1;
+            Transition {
+                obs: self.obs(t),
+                next_obs: self.obs(t + 3),
+                action: [0.0; ACTION_DIM],
+                action_index: (t % 18) as u32,
+                reward: t as f32,
+                discount: 0.97,
+                priority: NO_PRIORITY,
+                steps: 3,
+            }
+        }
+    }
+
+    fn table(capacity: usize, kind: &str) -> Table {
+        let config = Config::from_toml(
+            &format!("[dqn]\nbatch_size = 1\n[replay]\ncapacity = {capacity}\ntable = \"{kind}\"\nmin_size = 1\n"),
+            "t",
+        )
+        .unwrap();
+        Table::new(&config.replay, 360, 7)
+    }
+
+    fn blank() -> Transition {
+        Stream::new(0, 360).next()
+    }
+
+    #[test]
+    fn an_inserted_transition_reads_back_identically() {
+        let mut t = table(100, "prioritized");
+        let mut stream = Stream::new(1, 360);
+        let originals: Vec<Transition> = (0..50).map(|_| stream.next()).collect();
+        for o in &originals {
+            t.insert(o);
+        }
+        let mut out = blank();
+        for (i, o) in originals.iter().enumerate() {
+            t.fill(i, &mut out);
+            assert_eq!(out.obs, o.obs);
+            assert_eq!(out.next_obs, o.next_obs);
+            assert_eq!((out.reward, out.action_index), (o.reward, o.action_index));
+        }
+    }
+
+    #[test]
+    fn consecutive_transitions_share_their_scans() {
+        let mut t = table(1000, "prioritized");
+        let mut stream = Stream::new(2, 360);
+        for _ in 0..1000 {
+            t.insert(&stream.next());
+        }
+        // 1000 transitions over steps 0..1003: each scan is stored once.
+        assert_eq!(t.live_scans(), 1003);
+    }
+
+    #[test]
+    fn fifo_eviction_keeps_exactly_the_newest_capacity_items() {
+        let mut t = table(100, "uniform");
+        let mut stream = Stream::new(3, 360);
+        for _ in 0..357 {
+            t.insert(&stream.next());
+        }
+        assert_eq!(t.len(), 100);
+        assert_eq!(t.counters().evicted, 257);
+        let rewards: Vec<f32> = t.slots_oldest_first().map(|s| s.reward).collect();
+        assert_eq!(rewards, (257..357).map(|r| r as f32).collect::<Vec<_>>());
+        // Evicted scans are freed: only the newest 100 transitions' scans remain, steps
+        // 257 − 2 (their first observation's oldest frame) to 356 + 3 (the last next one).
+        assert_eq!(t.live_scans(), 105);
+    }
+
+    #[test]
+    fn a_stale_key_update_changes_nothing() {
+        let mut t = table(10, "prioritized");
+        let mut stream = Stream::new(4, 360);
+        let first = t.insert(&stream.next());
+        for _ in 0..10 {
+            t.insert(&stream.next());
+        }
+        // Slot 0 now holds another transition; the old key must not touch it.
+        let before = t.priority(0);
+        assert!(!t.update_priority(first, 100.0));
+        assert_eq!(t.priority(0), before);
+        assert_eq!(t.counters().stale_updates, 1);
+        let mut sampled = Vec::new();
+        t.sample(4, 0.4, &mut sampled);
+        assert!(t.update_priority(sampled[0].key, 2.0));
+    }
+
+    #[test]
+    fn sampled_frequencies_match_p_alpha_chi_square() {
+        let n = 50;
+        let mut t = table(n, "prioritized");
+        let mut stream = Stream::new(5, 360);
+        let mut keys = Vec::new();
+        for _ in 0..n {
+            keys.push(t.insert(&stream.next()));
+        }
+        let priorities: Vec<f32> = (0..n).map(|i| 0.1 + (i % 7) as f32 * 0.6).collect();
+        for (k, &p) in keys.iter().zip(&priorities) {
+            t.update_priority(*k, p);
+        }
+        let alpha = 0.6;
+        let mass: Vec<f64> = priorities.iter().map(|&p| (f64::from(p) + 1e-6).powf(alpha)).collect();
+        let total: f64 = mass.iter().sum();
+        let mut counts = vec![0u64; n];
+        let mut out = Vec::new();
+        let draws = 200_000;
+        for _ in 0..draws / 64 {
+            t.sample(64, 0.4, &mut out);
+            for s in &out {
+                counts[s.slot] += 1;
+            }
+        }
+        let drawn: u64 = counts.iter().sum();
+        let chi2: f64 = counts
+            .iter()
+            .zip(&mass)
+            .map(|(&c, &m)| {
+                let expected = drawn as f64 * m / total;
+                (c as f64 - expected).powi(2) / expected
+            })
+            .sum();
+        // 49 degrees of freedom: the 99.9% quantile is 85.4. (Stratification only lowers it.)
+        assert!(chi2 < 85.4, "chi-square {chi2}");
+    }
+
+    #[test]
+    fn importance_weights_equal_the_formula() {
+        let mut t = table(8, "prioritized");
+        let mut stream = Stream::new(6, 360);
+        let keys: Vec<u64> = (0..8).map(|_| t.insert(&stream.next())).collect();
+        let priorities = [0.5f32, 1.0, 2.0, 4.0, 0.25, 3.0, 1.5, 0.75];
+        for (k, &p) in keys.iter().zip(&priorities) {
+            t.update_priority(*k, p);
+        }
+        let alpha = 0.6;
+        let beta = 0.7;
+        let p: Vec<f64> = priorities.iter().map(|&x| (f64::from(x) + 1e-6).powf(alpha)).collect();
+        let total: f64 = p.iter().sum();
+        let n = 8.0;
+        let max_w = (n * p.iter().copied().fold(f64::INFINITY, f64::min) / total).powf(-beta);
+        let mut out = Vec::new();
+        t.sample(64, beta, &mut out);
+        for s in &out {
+            let expected = (n * p[s.slot] / total).powf(-beta) / max_w;
+            assert!((f64::from(s.weight) - expected).abs() < 1e-5, "{} vs {expected}", s.weight);
+        }
+    }
+
+    #[test]
+    fn new_transitions_take_the_actors_priority_or_the_maximum() {
+        let mut t = table(8, "prioritized");
+        let mut stream = Stream::new(8, 360);
+        let mut with = stream.next();
+        with.priority = 3.0;
+        t.insert(&with);
+        assert!((t.priority(0) - (3.0f64 + 1e-6).powf(0.6)).abs() < 1e-9);
+        t.insert(&stream.next()); // NO_PRIORITY: the maximum so far
+        assert_eq!(t.priority(1), t.priority(0));
+    }
+
+    #[test]
+    fn freeze_and_thaw_give_the_same_table() {
+        let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
+        let mut t = Table::new(&config.replay, 360, 9);
+        let mut stream = Stream::new(9, 360);
+        for _ in 0..500 {
+            t.insert(&stream.next());
+        }
+        let thawed = Table::thaw(&config.replay, 360, t.freeze());
+        let mut a = blank();
+        let mut b = blank();
+        for i in 0..300 {
+            t.fill(i, &mut a);
+            thawed.fill(i, &mut b);
+            assert_eq!(a, b);
+            assert_eq!(t.priority(i), thawed.priority(i));
+        }
+        assert_eq!(thawed.live_scans(), t.live_scans());
+        assert_eq!(thawed.counters(), t.counters());
+        // And both continue identically.
+        let (mut t2, mut th2) = (t.clone(), thawed);
+        let next = stream.next();
+        assert_eq!(t2.insert(&next), th2.insert(&next));
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        t2.sample(16, 0.5, &mut x);
+        th2.sample(16, 0.5, &mut y);
+        assert_eq!(x, y);
+    }
+}

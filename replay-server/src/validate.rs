@@ -1,0 +1,81 @@
+//! Validation of incoming transitions: anything that could poison training is rejected and
+//! counted by reason, never stored.
+
+use throng_shared::config::{Algorithm, Config};
+use throng_shared::wire::{
+    LAYOUT_VERSION, NO_ACTION_INDEX, RejectReason, TRANSITIONS_PER_BATCH, Transition,
+    TransitionBatch,
+};
+
+/// The rules a transition of this run must follow.
+#[derive(Debug, Clone)]
+pub struct Validator {
+    beams: usize,
+    max_range_mm: u16,
+    algorithm: Algorithm,
+    discrete_actions: u32,
+    action_dim: usize,
+    n_step: u32,
+    max_actors: u32,
+}
+
+impl Validator {
+    /// The rules of `config`.
+    pub fn new(config: &Config) -> Self {
+        Self {
+            beams: config.laser.beams(),
+            // The laser rounds to the nearest millimetre.
+            max_range_mm: (config.laser.max_range * 1000.0).round() as u16,
+            algorithm: config.run.algorithm,
+            discrete_actions: config.discrete_actions() as u32,
+            action_dim: config.continuous_action_dim(),
+            n_step: config.n_step() as u32,
+            max_actors: config.services.max_actors as u32,
+        }
+    }
+
+    /// Whether the batch itself can be read: the right layout, a sane length and actor id.
+    pub fn check_batch(&self, batch: &TransitionBatch) -> Result<(), RejectReason> {
+        if batch.layout_version != LAYOUT_VERSION {
+            return Err(RejectReason::LayoutVersion);
+        }
+        if batch.len as usize > TRANSITIONS_PER_BATCH || batch.actor_id >= self.max_actors {
+            return Err(RejectReason::MalformedBatch);
+        }
+        Ok(())
+    }
+
+    /// Whether `t` may be stored.
+    pub fn check(&self, t: &Transition) -> Result<(), RejectReason> {
+        let floats = t.obs.state.iter()
+            .chain(&t.next_obs.state)
+            .chain(&t.action)
+            .chain([&t.reward, &t.discount, &t.priority]);
+        for v in floats {
+            if !v.is_finite() {
+                return Err(RejectReason::NonFinite);
+            }
+        }
+        for frame in t.obs.scans.iter().chain(&t.next_obs.scans) {
+            let max = frame[..self.beams].iter().copied().max().unwrap_or(0);
+            if max > self.max_range_mm {
+                return Err(RejectReason::RangeOutOfBounds);
+            }
+        }
+        let in_space = match self.algorithm {
+            Algorithm::Dqn => t.action_index < self.discrete_actions,
+            Algorithm::Ddpg => {
+                t.action_index == NO_ACTION_INDEX
+                    && t.action[..self.action_dim].iter().all(|a| a.abs() <= 1.0 + 1e-6)
+                    && t.action[self.action_dim..].iter().all(|&a| a == 0.0)
+            }
+        };
+        if !in_space {
+            return Err(RejectReason::ActionOutOfSpace);
+        }
+        if !(0.0..=1.0).contains(&t.discount) || t.steps == 0 || t.steps > self.n_step {
+            return Err(RejectReason::BadDiscount);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,107 @@
+//! The files a run leaves under `runs/<run-id>/`, and the one way throng writes a file that must
+//! survive a crash (temporary file, fsync, rename).
+//!
+//! ```text
+//! runs/<run-id>/config.toml        the resolved configuration
+//! runs/<run-id>/metrics.jsonl      one record per learner report and per episode
+//! runs/<run-id>/checkpoints/<n>/   learner checkpoints (DONE marks a complete one)
+//! runs/<run-id>/replay/            the replay snapshot
+//! runs/<run-id>/reports/<p>.json   each process's final counters
+//! runs/<run-id>/plots/             learning curves
+//! ```
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A run's directory.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// `runs_dir/run_id`.
+    pub fn new(runs_dir: &Path, run_id: &str) -> Self {
+        Self {
+            root: runs_dir.join(run_id),
+        }
+    }
+
+    /// The run's directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The resolved configuration.
+    pub fn config_file(&self) -> PathBuf {
+        self.root.join("config.toml")
+    }
+
+    /// The metrics log.
+    pub fn metrics_file(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+
+    /// Where checkpoints go.
+    pub fn checkpoints_dir(&self) -> PathBuf {
+        self.root.join("checkpoints")
+    }
+
+    /// Where the replay snapshot goes.
+    pub fn replay_dir(&self) -> PathBuf {
+        self.root.join("replay")
+    }
+
+    /// The final counters of process `name` (e.g. `actor-0`, `replay-server`, `learner`).
+    pub fn report_file(&self, name: &str) -> PathBuf {
+        self.root.join("reports").join(format!("{name}.json"))
+    }
+
+    /// Where plots go.
+    pub fn plots_dir(&self) -> PathBuf {
+        self.root.join("plots")
+    }
+
+    /// Writes `value` as process `name`'s report.
+    pub fn write_report<T: serde::Serialize>(&self, name: &str, value: &T) -> std::io::Result<()> {
+        let text = serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?;
+        write_atomic(&self.report_file(name), &text)
+    }
+}
+
+/// Writes `bytes` to `path` so that a crash leaves either the old file or the new one: into a
+/// temporary file beside it, fsynced, then renamed over `path` (and the directory fsynced).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
+    {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        // Makes the rename durable; some filesystems refuse fsync on directories.
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_writes_replace_the_whole_file() {
+        let dir = std::env::temp_dir().join(format!("throng-run-test-{}", std::process::id()));
+        let path = dir.join("a").join("f.json");
+        write_atomic(&path, b"first").unwrap();
+        write_atomic(&path, b"second").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"second");
+        // No temporary file is left beside it.
+        assert_eq!(std::fs::read_dir(path.parent().unwrap()).unwrap().count(), 1);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
