@@ -28,9 +28,10 @@ use serde::Serialize;
 
 use crate::env::Env;
 use crate::nstep::{Ending, NStepBuffer, Step};
-use crate::robot::{ActionGrid, Command};
+use crate::policy::{LearnedNetwork, argmax};
+use crate::robot::Command;
 use throng_shared::config::{Algorithm, Config, EpsilonSchedule};
-use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork, device};
+use throng_shared::network::{ObservationBatch, device};
 use throng_shared::run::RunDir;
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
@@ -84,57 +85,6 @@ pub struct ActorReport {
     pub steps_per_second: f64,
     /// Lockstep rounds completed.
     pub rounds: u64,
-}
-
-/// The network the actor acts with.
-enum ActingNetwork {
-    Q(QNetwork, ActionGrid),
-    Policy(PolicyNetwork),
-}
-
-impl ActingNetwork {
-    fn new(config: &Config, device: &Device) -> Self {
-        let spec = NetworkSpec::acting(config);
-        match config.run.algorithm {
-            Algorithm::Dqn => ActingNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot)),
-            Algorithm::Ddpg => ActingNetwork::Policy(PolicyNetwork::new(&spec, device)),
-        }
-    }
-
-    fn layout_id(&self) -> u64 {
-        match self {
-            ActingNetwork::Q(q, _) => weights::layout_id(q),
-            ActingNetwork::Policy(mu) => weights::layout_id(mu),
-        }
-    }
-
-    /// Loads `values`; on a length mismatch keeps the old parameters.
-    fn load(&mut self, values: &[f32]) -> Result<(), weights::WeightsError> {
-        // The swap dance: `unflatten` consumes the module, so take it out and put back
-        // whichever comes out (the new one, or the old one on error).
-        match self {
-            ActingNetwork::Q(q, _) => {
-                let old = std::mem::replace(q, q.clone());
-                *q = weights::unflatten(old, values)?;
-            }
-            ActingNetwork::Policy(mu) => {
-                let old = std::mem::replace(mu, mu.clone());
-                *mu = weights::unflatten(old, values)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// One forward pass; `out` receives `[batch, outputs]` row-major.
-    fn forward(&self, batch: &ObservationBatch, device: &Device, out: &mut Vec<f32>) {
-        let (scans, state) = batch.to_tensors(device);
-        let result = match self {
-            ActingNetwork::Q(q, _) => q.forward(scans, state),
-            ActingNetwork::Policy(mu) => mu.forward(scans, state),
-        };
-        out.clear();
-        out.extend(result.into_data().iter::<f32>());
-    }
 }
 
 /// Ornstein–Uhlenbeck noise for one environment, in units of the velocity limits.
@@ -240,7 +190,7 @@ pub struct Actor {
     identity: ActorIdentity,
     run_dir: RunDir,
     device: Device,
-    network: ActingNetwork,
+    network: LearnedNetwork,
     layout_id: u64,
     envs: Vec<Env>,
     episode: Vec<u64>,
@@ -264,7 +214,7 @@ impl Actor {
     /// An actor of the run; its environments are reset to their first episodes.
     pub fn new(config: &Config, identity: ActorIdentity, run_dir: RunDir) -> Self {
         let device = device(throng_shared::config::Backend::Flex);
-        let network = ActingNetwork::new(config, &device);
+        let network = LearnedNetwork::new(config, &device);
         let k = config.actor.envs;
         let mut actor = Self {
             layout_id: network.layout_id(),
@@ -388,7 +338,7 @@ impl Actor {
         for i in 0..self.envs.len() {
             let row = &self.outputs[i * width..(i + 1) * width];
             let (command, action_index, q_taken) = match &self.network {
-                ActingNetwork::Q(_, grid) => {
+                LearnedNetwork::Q(_, grid) => {
                     let max_q = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
                     for (mut t, q) in self.awaiting[i].drain(..) {
                         t.priority = (t.reward + t.discount * max_q - q).abs();
@@ -402,7 +352,7 @@ impl Actor {
                     };
                     (grid.command(index), index as u32, row[index])
                 }
-                ActingNetwork::Policy(_) => {
+                LearnedNetwork::Policy(_) => {
                     let rng = &mut self.explore_rng[i];
                     let noise = &mut self.noise[i].state;
                     let mut action = [0f32; ACTION_DIM];
@@ -467,7 +417,7 @@ impl Actor {
                     discomfort_steps: s.discomfort_steps,
                     pedestrians: s.pedestrians,
                     exploration: self.exploration() as f32,
-                    reserved: 0,
+                    round: self.round as u32,
                 };
                 episodes.send_copy(stats).context("publishing an episode")?;
                 self.episode[i] += 1;
@@ -620,17 +570,6 @@ impl Actor {
         );
         Ok(self.report)
     }
-}
-
-/// Index of the largest value (the first of equals).
-fn argmax(values: &[f32]) -> usize {
-    let mut best = 0;
-    for (i, &v) in values.iter().enumerate() {
-        if v > values[best] {
-            best = i;
-        }
-    }
-    best
 }
 
 /// Checks the actor's arguments against the configuration.

@@ -131,7 +131,7 @@ impl Env {
         self.seed = seed;
         self.rng = Rng::new(seed);
         let layout = self.scenario.spawn(&mut self.rng, self.pedestrians, &mut self.crowd);
-        self.robot = Robot::new(self.robot.limits(), layout.start, layout.heading);
+        self.robot.place(layout.start, layout.heading);
         self.goal = layout.goal;
         self.distance = (self.goal - self.robot.position).norm();
         self.summary = EpisodeSummary {
@@ -207,6 +207,11 @@ impl Env {
         self.scan_into_newest_frame();
         self.write_state();
         StepResult { reward: r, outcome }
+    }
+
+    /// Seconds per control step.
+    pub fn step_time(&self) -> f64 {
+        self.episode.step_time
     }
 
     /// The current observation.

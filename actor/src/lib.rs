@@ -10,12 +10,16 @@
 #![deny(missing_docs)]
 
 pub mod actor_loop;
+pub mod bench;
 pub mod crowd;
 pub mod env;
+pub mod eval;
+pub mod evaluator;
 pub mod geometry;
 pub mod laser;
 pub mod nstep;
 pub mod policy;
+pub mod render;
 pub mod reward;
 pub mod robot;
 pub mod scenario;

@@ -2,11 +2,17 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use throng_actor::actor_loop::check_identity;
-use throng_actor::{Actor, ActorIdentity};
+use throng_actor::eval::{evaluate, summarize};
+use throng_actor::policy::{Policy, SocialForceRobot, load_learned};
+use throng_actor::robot::ActionGrid;
+use throng_actor::{Actor, ActorIdentity, Env, bench, evaluator, render};
+use throng_shared::config::ScenarioKind;
+use throng_shared::network::device;
 use throng_shared::run::RunDir;
+use throng_shared::seed::Rng;
 use throng_shared::{Config, RunNamespace};
 
 #[derive(Parser)]
@@ -16,15 +22,57 @@ struct Cli {
     command: Command,
 }
 
-/// Options every subcommand shares.
-#[derive(clap::Args)]
+/// The configuration options every subcommand shares.
+#[derive(clap::Args, Clone)]
 struct ConfigArgs {
     /// Run configuration (TOML); keys it omits keep their defaults (deploy/configs/default.toml).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Override one key, e.g. `--set replay.capacity=5000` (repeatable).
+    /// Override one key, e.g. `--set scenario.pedestrians=5` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
+}
+
+impl ConfigArgs {
+    fn load(&self) -> Result<Config> {
+        Ok(Config::load(self.config.as_deref(), &self.overrides)?)
+    }
+}
+
+/// Scenario options of eval, render and bench-sim.
+#[derive(clap::Args, Clone)]
+struct ScenarioArgs {
+    /// hallway, circle_crossing or custom (default: the configuration's).
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Pedestrians per episode (default: the configuration's).
+    #[arg(long)]
+    pedestrians: Option<usize>,
+}
+
+impl ScenarioArgs {
+    fn apply(&self, config: &Config) -> Result<Config> {
+        let mut config = config.clone();
+        if let Some(name) = &self.scenario {
+            config.scenario.name = match name.as_str() {
+                "hallway" => ScenarioKind::Hallway,
+                "circle_crossing" => ScenarioKind::CircleCrossing,
+                "custom" => ScenarioKind::Custom,
+                other => bail!("unknown scenario `{other}`: expected hallway, circle_crossing or custom"),
+            };
+            // CrowdNav's circle crossing has 5 people unless asked otherwise.
+            if config.scenario.name == ScenarioKind::CircleCrossing && self.pedestrians.is_none() {
+                config.scenario.pedestrians = 5;
+            }
+        }
+        if let Some(n) = self.pedestrians {
+            config.scenario.pedestrians = n;
+        }
+        config
+            .validate()
+            .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
+        Ok(config)
+    }
 }
 
 #[derive(Subcommand)]
@@ -49,6 +97,72 @@ enum Command {
         #[arg(long)]
         incarnation: Option<u64>,
     },
+    /// Evaluate a policy on seeded episodes and print one table.
+    Eval {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// sfm (the Social Force baseline), random, or a path: a .weights file, a checkpoint
+        /// directory, or a run directory (its newest complete checkpoint).
+        #[arg(long)]
+        policy: String,
+        /// Episodes to run.
+        #[arg(long, default_value_t = 200)]
+        episodes: usize,
+        /// Evaluation seed (keep it apart from training seeds).
+        #[arg(long, default_value_t = 1000)]
+        seed: u64,
+        /// Threads (default: every core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Draw one episode top-down: a PNG, or an animated GIF.
+    Render {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// sfm, random, or a policy path (as for eval).
+        #[arg(long)]
+        policy: String,
+        /// The episode's seed.
+        #[arg(long, default_value_t = 1000)]
+        seed: u64,
+        /// FILE.png or FILE.gif.
+        #[arg(long)]
+        out: PathBuf,
+        /// GIF: steps per frame.
+        #[arg(long, default_value_t = 3)]
+        frame_steps: usize,
+    },
+    /// Measure env steps/s and laser scans/s on one core.
+    BenchSim {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Env steps to time.
+        #[arg(long, default_value_t = 200_000)]
+        steps: u64,
+        /// Laser scans to time.
+        #[arg(long, default_value_t = 200_000)]
+        scans: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the greedy evaluator of a training run until SIGINT/SIGTERM.
+    Evaluate {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// The run's id.
+        #[arg(long)]
+        run_id: String,
+    },
 }
 
 fn main() {
@@ -57,6 +171,31 @@ fn main() {
         tracing::error!("{e:#}");
         eprintln!("actor: error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+/// The policy `spec` names: `sfm`, `random`, or a learned policy's path.
+fn make_policy(spec: &str, config: &Config) -> Result<Box<dyn Fn() -> Policy + Sync>> {
+    match spec {
+        "sfm" => {
+            let config = config.clone();
+            Ok(Box::new(move || Policy::SocialForce(SocialForceRobot::new(&config))))
+        }
+        "random" => {
+            let grid = ActionGrid::new(&config.robot);
+            Ok(Box::new(move || Policy::Random(grid.clone(), Rng::new(0))))
+        }
+        path => {
+            let path = PathBuf::from(path);
+            // Load once now so a bad path fails before any episode runs.
+            load_learned(&path, config, device(config.learner.backend))?;
+            let config = config.clone();
+            Ok(Box::new(move || {
+                let learned = load_learned(&path, &config, device(config.learner.backend));
+                // Loaded successfully a moment ago; the file is read-only to us.
+                Policy::Learned(Box::new(learned.unwrap_or_else(|e| panic!("policy reload failed: {e}"))))
+            }))
+        }
     }
 }
 
@@ -70,7 +209,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             incarnation,
         } => {
-            let mut config = Config::load(config.config.as_deref(), &config.overrides)?;
+            let mut config = config.load()?;
             if let Some(seed) = seed {
                 config.run.seed = seed;
             }
@@ -83,12 +222,89 @@ fn run(cli: Cli) -> Result<()> {
             let _span = tracing::info_span!("actor", id = actor_id).entered();
             let ns = RunNamespace::new(&run_id)?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
-            Actor::new(&config, identity, run_dir)
-                .run(&ns)
-                .context("actor failed")?;
-            Ok(())
+            Actor::new(&config, identity, run_dir).run(&ns).context("actor failed")?;
+        }
+        Command::Eval {
+            config,
+            scenario,
+            policy,
+            episodes,
+            seed,
+            threads,
+            json,
+        } => {
+            let config = scenario.apply(&config.load()?)?;
+            let make = make_policy(&policy, &config)?;
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let bar = indicatif::ProgressBar::new(episodes as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} episodes {elapsed}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            let results = evaluate(&config, &*make, episodes, seed, threads, &|| bar.inc(1));
+            bar.finish_and_clear();
+            let summary = summarize(&results, &policy, &config, seed);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                print!("{}", summary.table());
+            }
+        }
+        Command::Render {
+            config,
+            scenario,
+            policy,
+            seed,
+            out,
+            frame_steps,
+        } => {
+            let config = scenario.apply(&config.load()?)?;
+            let mut policy_now = make_policy(&policy, &config)?();
+            let mut env = Env::new(&config);
+            let trace = render::record(&mut env, &mut policy_now, seed);
+            let what = format!("{policy} | {:?} | {} people | seed {seed}", config.scenario.name, config.scenario.pedestrians);
+            match out.extension().and_then(|e| e.to_str()) {
+                Some("gif") => render::gif(&env, &trace, &what, &out, frame_steps)?,
+                Some("png") => render::png(&env, &trace, &what, &out)?,
+                _ => bail!("--out must end in .png or .gif"),
+            }
+            println!("wrote {} ({:?} after {} steps)", out.display(), trace.outcome, trace.robot.len() - 1);
+        }
+        Command::BenchSim {
+            config,
+            scenario,
+            steps,
+            scans,
+            json,
+        } => {
+            let config = scenario.apply(&config.load()?)?;
+            let result = bench::run(&config, steps, scans);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&result)?);
+            } else {
+                println!(
+                    "env steps: {:.0}/s ({:.2} µs/step, {:?}, {} pedestrians, {} beams, one core)",
+                    result.steps_per_second,
+                    result.micros_per_step,
+                    config.scenario.name,
+                    config.scenario.pedestrians,
+                    config.laser.beams()
+                );
+                println!(
+                    "laser scans: {:.0}/s ({:.2} µs/scan, {} beams, 20 discs, 10 segments)",
+                    result.scans_per_second,
+                    result.micros_per_scan,
+                    config.laser.beams()
+                );
+            }
+        }
+        Command::Evaluate { config, run_id } => {
+            let config = config.load()?;
+            let _span = tracing::info_span!("evaluator").entered();
+            evaluator::run(&config, &RunNamespace::new(&run_id)?)?;
         }
     }
+    Ok(())
 }
 
 fn default_incarnation() -> u64 {

@@ -10,8 +10,9 @@ use crate::env::Env;
 use crate::geometry::{Vec2, rotate};
 use crate::robot::{ActionGrid, Command};
 use burn::prelude::*;
-use throng_shared::config::{BaselineConfig, Config, RobotConfig};
-use throng_shared::network::{ObservationBatch, PolicyNetwork, QNetwork};
+use throng_shared::config::{Algorithm, BaselineConfig, Config, RobotConfig};
+use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
+use throng_shared::weights;
 use throng_shared::seed::Rng;
 
 /// The Social Force robot.
@@ -82,8 +83,8 @@ impl SocialForceRobot {
     }
 }
 
-/// A trained network acting greedily: argmax Q for DQN, μ(s) for DDPG.
-#[derive(Debug)]
+/// A network that acts: the DQN Q-network (with its action grid) or the DDPG policy μ.
+#[derive(Debug, Clone)]
 pub enum LearnedNetwork {
     /// The DQN Q-network with its action grid.
     Q(QNetwork, ActionGrid),
@@ -91,11 +92,52 @@ pub enum LearnedNetwork {
     Policy(PolicyNetwork),
 }
 
-/// A learned policy with its input buffer.
+impl LearnedNetwork {
+    /// A freshly initialised acting network of `config`'s algorithm on `device`.
+    pub fn new(config: &Config, device: &Device) -> Self {
+        let spec = NetworkSpec::acting(config);
+        match config.run.algorithm {
+            Algorithm::Dqn => LearnedNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot)),
+            Algorithm::Ddpg => LearnedNetwork::Policy(PolicyNetwork::new(&spec, device)),
+        }
+    }
+
+    /// The layout id of its parameters.
+    pub fn layout_id(&self) -> u64 {
+        match self {
+            LearnedNetwork::Q(q, _) => weights::layout_id(q),
+            LearnedNetwork::Policy(mu) => weights::layout_id(mu),
+        }
+    }
+
+    /// Replaces its parameters; on error the old ones stay.
+    pub fn load(&mut self, values: &[f32]) -> Result<(), weights::WeightsError> {
+        match self {
+            LearnedNetwork::Q(q, _) => *q = weights::unflatten(q.clone(), values)?,
+            LearnedNetwork::Policy(mu) => *mu = weights::unflatten(mu.clone(), values)?,
+        }
+        Ok(())
+    }
+
+    /// One forward pass over `batch`: `out` receives `[batch, outputs]` row-major (Q-values, or
+    /// actions in units of the limits).
+    pub fn forward(&self, batch: &ObservationBatch, device: &Device, out: &mut Vec<f32>) {
+        let (scans, state) = batch.to_tensors(device);
+        let result = match self {
+            LearnedNetwork::Q(q, _) => q.forward(scans, state),
+            LearnedNetwork::Policy(mu) => mu.forward(scans, state),
+        };
+        out.clear();
+        out.extend(result.into_data().iter::<f32>());
+    }
+}
+
+/// A learned policy acting greedily (argmax Q, or μ(s) without noise), with its buffers.
 #[derive(Debug)]
 pub struct LearnedPolicy {
     network: LearnedNetwork,
     batch: ObservationBatch,
+    outputs: Vec<f32>,
     limits: RobotConfig,
     device: Device,
 }
@@ -106,32 +148,42 @@ impl LearnedPolicy {
         Self {
             network,
             batch: ObservationBatch::for_config(config),
+            outputs: Vec::new(),
             limits: config.robot.clone(),
             device,
         }
     }
 
-    /// The greedy command for `env`'s current observation.
-    pub fn act(&mut self, env: &Env) -> Command {
+    /// The network.
+    pub fn network_mut(&mut self) -> &mut LearnedNetwork {
+        &mut self.network
+    }
+
+    /// The greedy command for `env`'s current observation, with Q(s, a) when the network
+    /// has Q-values.
+    pub fn act_with_value(&mut self, env: &Env) -> (Command, Option<f32>) {
         self.batch.clear();
         self.batch.push(env.observation());
-        let (scans, state) = self.batch.to_tensors(&self.device);
+        self.network.forward(&self.batch, &self.device, &mut self.outputs);
         match &self.network {
-            LearnedNetwork::Q(q, grid) => {
-                let values = q.forward(scans, state).into_data();
-                let index = values
-                    .iter::<f32>()
-                    .enumerate()
-                    .max_by(|a, b| a.1.total_cmp(&b.1))
-                    .map_or(0, |(i, _)| i);
-                grid.command(index)
+            LearnedNetwork::Q(_, grid) => {
+                let index = argmax(&self.outputs);
+                (grid.command(index), Some(self.outputs[index]))
             }
-            LearnedNetwork::Policy(mu) => {
-                let action: Vec<f32> = mu.forward(scans, state).into_data().iter::<f32>().collect();
-                Command::from_normalized(&action, &self.limits)
-            }
+            LearnedNetwork::Policy(_) => (Command::from_normalized(&self.outputs, &self.limits), None),
         }
     }
+}
+
+/// Index of the largest value (the first of equal ones; 0 for an empty slice).
+pub fn argmax(values: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in values.iter().enumerate() {
+        if v > values[best] {
+            best = i;
+        }
+    }
+    best
 }
 
 /// Any policy `actor eval` and `actor render` can run.
@@ -151,7 +203,7 @@ impl Policy {
         match self {
             Policy::SocialForce(sfm) => sfm.act(env),
             Policy::Random(grid, rng) => grid.command(rng.below(grid.len() as u64) as usize),
-            Policy::Learned(learned) => learned.act(env),
+            Policy::Learned(learned) => learned.act_with_value(env).0,
         }
     }
 
@@ -162,6 +214,80 @@ impl Policy {
             *rng = Rng::new(seed);
         }
     }
+}
+
+/// Why a policy could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// The policy file was refused.
+    #[error(transparent)]
+    File(#[from] weights::PolicyFileError),
+    /// The weights do not fit the network the file's configuration describes.
+    #[error("{path}: {source}")]
+    Weights {
+        /// The file.
+        path: String,
+        /// What did not fit.
+        source: weights::WeightsError,
+    },
+    /// Nothing to load at the path.
+    #[error("{0}: no policy file there (expected a .weights file, a checkpoint directory, or a run directory with checkpoints)")]
+    NotFound(String),
+    /// The policy was trained on other observations than the evaluation provides.
+    #[error("{path} was trained with laser {trained}, but the evaluation's is {wanted}: the observations would not match")]
+    Incompatible {
+        /// The file.
+        path: String,
+        /// The policy's laser.
+        trained: String,
+        /// The evaluation's laser.
+        wanted: String,
+    },
+}
+
+/// Finds the policy file `path` names: the file itself, `path/policy.weights` (a checkpoint),
+/// or the newest complete checkpoint's under `path/checkpoints/` (a run).
+pub fn find_policy_file(path: &std::path::Path) -> Option<std::path::PathBuf> {
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    let direct = path.join("policy.weights");
+    if direct.is_file() && path.join("DONE").is_file() {
+        return Some(direct);
+    }
+    let mut checkpoints: Vec<std::path::PathBuf> = std::fs::read_dir(path.join("checkpoints"))
+        .ok()?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.join("DONE").is_file() && p.join("policy.weights").is_file())
+        .collect();
+    checkpoints.sort();
+    checkpoints.pop().map(|p| p.join("policy.weights"))
+}
+
+/// Loads the learned policy at `path` for evaluation under `config` (whose laser must match
+/// the one it was trained with).
+pub fn load_learned(path: &std::path::Path, config: &Config, device: Device) -> Result<LearnedPolicy, PolicyError> {
+    let shown = path.display().to_string();
+    let file = find_policy_file(path).ok_or_else(|| PolicyError::NotFound(shown.clone()))?;
+    let policy = weights::PolicyFile::read(&file)?;
+    if policy.config.laser != config.laser {
+        return Err(PolicyError::Incompatible {
+            path: file.display().to_string(),
+            trained: format!("{:?}", policy.config.laser),
+            wanted: format!("{:?}", config.laser),
+        });
+    }
+    let mut network = LearnedNetwork::new(&policy.config, &device);
+    let fail = |source| PolicyError::Weights {
+        path: file.display().to_string(),
+        source,
+    };
+    weights::verify(&policy.header, &policy.values, network.layout_id()).map_err(fail)?;
+    network.load(&policy.values).map_err(fail)?;
+    // The training configuration fixes the network and its action grid; the evaluation's the
+    // scenario and the robot's limits.
+    Ok(LearnedPolicy::new(network, config, device))
 }
 
 #[cfg(test)]

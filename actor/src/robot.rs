@@ -135,6 +135,13 @@ impl Robot {
         }
     }
 
+    /// Puts the robot at rest at `position` facing `heading` (no allocation).
+    pub fn place(&mut self, position: Vec2, heading: f64) {
+        self.position = position;
+        self.heading = heading;
+        self.velocity = Command::default();
+    }
+
     /// Radius of the robot's disc.
     pub fn radius(&self) -> f64 {
         self.limits.radius

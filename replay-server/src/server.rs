@@ -268,7 +268,8 @@ impl ReplayServer {
             SampleStatus::NotReady
         } else if self.table.len() < self.config.replay.min_size.max(n) {
             SampleStatus::NotEnoughData
-        } else if !self.limiter.can_sample(n) {
+        } else if !self.config.lockstep.enabled && !self.limiter.can_sample(n) {
+            // (Lockstep fixes the ratio itself: U samples of B per S env steps of each actor.)
             SampleStatus::RateLimited
         } else {
             SampleStatus::Ok

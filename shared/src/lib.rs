@@ -10,12 +10,14 @@
 //! - [`seed`]: seed derivation from the run seed and the [`Rng`] every process uses.
 //! - [`checksum`]: the checksum of weights, checkpoints and snapshots.
 //! - [`run`]: the files a run leaves, and crash-safe writes.
+//! - [`plot`]: the font every picture uses; [`logging`]: the log set-up of every binary.
 #![deny(missing_docs)]
 
 pub mod checksum;
 pub mod config;
 pub mod logging;
 pub mod network;
+pub mod plot;
 pub mod run;
 pub mod seed;
 pub mod services;

@@ -20,7 +20,7 @@ use iceoryx2::service::port_factory::{publish_subscribe, request_response};
 
 use crate::config::Config;
 use crate::wire::{
-    EpisodeStats, LearnerStatus, PriorityUpdate, ReplayStats, SampleRequest,
+    EpisodeStats, EvaluationResult, LearnerStatus, PriorityUpdate, ReplayStats, SampleRequest,
     SampleResponseHeader, SampledTransition, TransitionBatch, WeightsHeader,
 };
 
@@ -325,6 +325,24 @@ pub fn open_learner_status(
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(|e| open_error(ns, "learner-status", e))
+}
+
+/// `evaluations`: evaluator → learner, greedy evaluation results (lossless, rare).
+pub fn open_evaluations(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<publish_subscribe::PortFactory<Ipc, EvaluationResult, ()>, ServiceError> {
+    node.service_builder(&service_name(ns, "evaluations")?)
+        .publish_subscribe::<EvaluationResult>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(max_nodes(config))
+        .subscriber_max_buffer_size(64)
+        .history_size(0)
+        .enable_safe_overflow(false)
+        .open_or_create()
+        .map_err(|e| open_error(ns, "evaluations", e))
 }
 
 /// Files in `/dev/shm` that belong to the run (by their prefix).

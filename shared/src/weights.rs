@@ -185,6 +185,148 @@ pub fn verify(header: &WeightsHeader, values: &[f32], layout_id: u64) -> Result<
     Ok(())
 }
 
+/// Why a policy file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyFileError {
+    /// It could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// It is not a throng policy file, or it is cut short.
+    #[error("{}: not a complete throng policy file ({reason})", path.display())]
+    Malformed {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What was wrong.
+        reason: String,
+    },
+    /// Its checksum does not match: it was damaged.
+    #[error("{}: corrupt (checksum mismatch)", path.display())]
+    Corrupt {
+        /// The file.
+        path: std::path::PathBuf,
+    },
+    /// Its embedded configuration does not parse.
+    #[error("{}: {source}", path.display())]
+    Config {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The configuration error.
+        source: crate::config::ConfigError,
+    },
+}
+
+const POLICY_MAGIC: &[u8; 8] = b"THRNGPOL";
+
+/// A trained acting network on disk: the configuration it was trained with (which fixes its
+/// shape and action space), its weights header and its flat parameters.
+///
+/// Layout: magic, u64 length of the configuration TOML, the TOML, the header's fields as u64/u32
+/// little-endian, the parameters as f32 little-endian, and the checksum of all that.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyFile {
+    /// The training configuration.
+    pub config: crate::config::Config,
+    /// Version, layout id and checksum of `values`.
+    pub header: WeightsHeader,
+    /// The parameters in visit order.
+    pub values: Vec<f32>,
+}
+
+impl PolicyFile {
+    /// Writes the file (crash-safe).
+    pub fn write(&self, path: &std::path::Path) -> Result<(), PolicyFileError> {
+        let config = self.config.to_toml();
+        let h = &self.header;
+        let mut bytes = Vec::with_capacity(64 + config.len() + self.values.len() * 4);
+        bytes.extend_from_slice(POLICY_MAGIC);
+        bytes.extend_from_slice(&(config.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(config.as_bytes());
+        for word in [h.version, h.learner_step, h.checksum, h.layout_id, h.round, h.len] {
+            bytes.extend_from_slice(&word.to_le_bytes());
+        }
+        bytes.extend_from_slice(&h.pedestrians.to_le_bytes());
+        bytes.extend_from_slice(&h.stage.to_le_bytes());
+        for v in &self.values {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        let sum = crate::checksum::checksum(&bytes);
+        bytes.extend_from_slice(&sum.to_le_bytes());
+        crate::run::write_atomic(path, &bytes).map_err(|source| PolicyFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+
+    /// Reads and checks a file written by [`PolicyFile::write`].
+    pub fn read(path: &std::path::Path) -> Result<PolicyFile, PolicyFileError> {
+        let bytes = std::fs::read(path).map_err(|source| PolicyFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let malformed = |reason: &str| PolicyFileError::Malformed {
+            path: path.to_path_buf(),
+            reason: reason.to_string(),
+        };
+        if bytes.len() < 16 + 8 || &bytes[..8] != POLICY_MAGIC {
+            return Err(malformed("no policy header"));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        let mut sum = [0u8; 8];
+        sum.copy_from_slice(tail);
+        if crate::checksum::checksum(body) != u64::from_le_bytes(sum) {
+            return Err(PolicyFileError::Corrupt {
+                path: path.to_path_buf(),
+            });
+        }
+        let mut at = 8;
+        let mut take = |n: usize| -> Result<&[u8], PolicyFileError> {
+            let piece = body.get(at..at + n).ok_or_else(|| malformed("cut short"))?;
+            at += n;
+            Ok(piece)
+        };
+        let word = |b: &[u8]| {
+            let mut w = [0u8; 8];
+            w.copy_from_slice(b);
+            u64::from_le_bytes(w)
+        };
+        let config_len = word(take(8)?) as usize;
+        let config_text = std::str::from_utf8(take(config_len)?).map_err(|_| malformed("configuration is not UTF-8"))?;
+        let config = crate::config::Config::from_toml(config_text, &path.display().to_string())
+            .map_err(|source| PolicyFileError::Config {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let mut fields = [0u64; 6];
+        for f in &mut fields {
+            *f = word(take(8)?);
+        }
+        let small = |b: &[u8]| u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        let pedestrians = small(take(4)?);
+        let stage = small(take(4)?);
+        let header = WeightsHeader {
+            version: fields[0],
+            learner_step: fields[1],
+            checksum: fields[2],
+            layout_id: fields[3],
+            round: fields[4],
+            len: fields[5],
+            pedestrians,
+            stage,
+        };
+        let rest = take(header.len as usize * 4)?;
+        let values: Vec<f32> = rest
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok(PolicyFile { config, header, values })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,6 +374,29 @@ mod tests {
         let a = trained.forward(scans.clone(), state.clone()).into_data();
         let b = loaded.forward(scans, state).into_data();
         assert_eq!(a.try_to_vec::<f32>().unwrap(), b.try_to_vec::<f32>().unwrap());
+    }
+
+    #[test]
+    fn policy_files_round_trip_and_refuse_damage() {
+        let config = Config::default();
+        let q = QNetwork::new(&NetworkSpec::q_network(&config), &Device::flex());
+        let values = flatten(&q);
+        let file = PolicyFile {
+            config: config.clone(),
+            header: header(&values, layout_id(&q), Publication { version: 4, ..Publication::default() }),
+            values,
+        };
+        let path = std::env::temp_dir().join(format!("throng-policy-{}.weights", std::process::id()));
+        file.write(&path).unwrap();
+        assert_eq!(PolicyFile::read(&path).unwrap(), file);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let middle = bytes.len() / 2;
+        bytes[middle] ^= 1;
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(matches!(PolicyFile::read(&path), Err(PolicyFileError::Corrupt { .. })));
+        std::fs::write(&path, &bytes[..100]).unwrap();
+        assert!(PolicyFile::read(&path).is_err());
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]

@@ -205,8 +205,8 @@ pub struct EpisodeStats {
     pub pedestrians: u32,
     /// The actor's exploration rate (ε or noise scale) during the episode.
     pub exploration: f32,
-    /// Explicit padding (always 0).
-    pub reserved: u32,
+    /// The lockstep round it ended in (0 in asynchronous mode).
+    pub round: u32,
 }
 
 /// A `sample` request: the learner asks for `batch_size` transitions.
@@ -366,6 +366,37 @@ pub struct ReplayStats {
     pub round: u64,
 }
 
+/// One `evaluations` message: a greedy evaluation of the weights after `updates` updates.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct EvaluationResult {
+    /// The learner's update count of the evaluated weights.
+    pub updates: u64,
+    /// Their version.
+    pub weights_version: u64,
+    /// Episodes run.
+    pub episodes: u32,
+    /// Pedestrians per episode.
+    pub pedestrians: u32,
+    /// Share that reached the waypoint.
+    pub success_rate: f32,
+    /// Share that hit a person (both kinds).
+    pub person_collision_rate: f32,
+    /// Share that hit a wall.
+    pub wall_collision_rate: f32,
+    /// Share that timed out.
+    pub timeout_rate: f32,
+    /// Mean undiscounted return.
+    pub mean_return: f32,
+    /// Share of steps with a person within the discomfort distance.
+    pub discomfort: f32,
+    /// Mean |Q(s, a) − discounted return from s| over the steps (thesis Fig. 4.4); negative
+    /// when the policy has no Q-values (DDPG's actor).
+    pub q_return_gap: f32,
+    /// Mean seconds to the waypoint over successes (0 without any).
+    pub mean_time_to_goal: f32,
+}
+
 /// One `learner-status` message: what the supervisor shows of the learner.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
@@ -404,6 +435,7 @@ mod tests {
         assert_eq!(size_of::<ReplayStats>(), 8 * (14 + REJECT_REASONS));
         assert_eq!(size_of::<ReplayStats>(), 160);
         assert_eq!(size_of::<LearnerStatus>(), 24);
+        assert_eq!(size_of::<EvaluationResult>(), 56);
     }
 
     #[test]

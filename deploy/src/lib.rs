@@ -1,0 +1,16 @@
+//! throng-deploy: the supervisor that runs a training run's processes, and the scaling
+//! experiment's plot.
+//!
+//! [`supervisor::run`] starts the replay server, the learner and the actors as [`Process`]es,
+//! shows the run's [`Status`], restarts what crashes and stops everything in order;
+//! [`scaling`] turns the scaling experiment's CSV into a plot.
+#![deny(missing_docs)]
+
+pub mod process;
+pub mod scaling;
+pub mod signals;
+pub mod status;
+pub mod supervisor;
+
+pub use process::Process;
+pub use status::Status;

@@ -1,0 +1,116 @@
+//! `supervisor`: runs one throng training run (what `deploy/launch.sh` hands over to).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use throng_deploy::{scaling, supervisor};
+use throng_shared::Config;
+
+#[derive(Parser)]
+#[command(name = "supervisor", version, about = "Runs a throng training run: replay server, learner and actors")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start a run and watch it until Ctrl-C, the duration, or its end.
+    Run {
+        /// Number of actor processes.
+        #[arg(long, default_value_t = 2)]
+        actors: u32,
+        /// Run configuration (TOML) laid over the embedded defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override one key, e.g. `--set scenario.pedestrians=5` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// The run seed (default: run.seed of the configuration).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Stop after this many seconds (default: run until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// The run's id (default: algorithm_scenario_seed_time).
+        #[arg(long)]
+        run_id: Option<String>,
+        /// Reproducible lockstep rounds (see [lockstep] in the configuration).
+        #[arg(long)]
+        lockstep: bool,
+        /// Where the actor, learner and replay-server binaries are (default: beside this one).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+    },
+    /// Plot a scaling experiment's CSV (written by deploy/scaling.sh).
+    ScalingPlot {
+        /// The CSV.
+        csv: PathBuf,
+        /// The PNG to write.
+        png: PathBuf,
+    },
+}
+
+fn main() {
+    throng_shared::logging::init("supervisor");
+    match run(Cli::parse()) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("supervisor: error: {e:#}");
+            std::process::exit(1);
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<i32> {
+    match cli.command {
+        Command::Run {
+            actors,
+            config,
+            overrides,
+            seed,
+            duration,
+            run_id,
+            lockstep,
+            bin_dir,
+        } => {
+            let mut config = Config::load(config.as_deref(), &overrides)?;
+            if let Some(seed) = seed {
+                config.run.seed = seed;
+            }
+            if lockstep {
+                config.lockstep.enabled = true;
+            }
+            config
+                .validate()
+                .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
+            if actors == 0 || actors as usize > config.services.max_actors {
+                anyhow::bail!("--actors must be in 1..={} (services.max_actors)", config.services.max_actors);
+            }
+            let bin_dir = match bin_dir {
+                Some(dir) => dir,
+                None => std::env::current_exe()
+                    .context("locating the supervisor binary")?
+                    .parent()
+                    .map(PathBuf::from)
+                    .context("the supervisor binary has no directory")?,
+            };
+            let launch = supervisor::Launch {
+                run_id: run_id.unwrap_or_else(|| supervisor::default_run_id(&config)),
+                config,
+                actors,
+                duration: duration.map(Duration::from_secs_f64),
+                bin_dir,
+            };
+            let outcome = supervisor::run(&launch)?;
+            Ok(if outcome.clean { 0 } else { 1 })
+        }
+        Command::ScalingPlot { csv, png } => {
+            scaling::plot(&csv, &png)?;
+            println!("wrote {}", png.display());
+            Ok(0)
+        }
+    }
+}

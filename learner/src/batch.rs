@@ -1,0 +1,129 @@
+//! Training batches: sampled transitions from the replay server laid out as tensors.
+//!
+//! A [`HostBatch`] is filled straight from the response in shared memory (one pass converting
+//! u16 millimetres to the networks' f32 inputs); [`HostBatch::to_device`] makes the tensors.
+//! The pipeline thread does both while the previous update runs.
+
+use burn::prelude::*;
+use throng_shared::config::Config;
+use throng_shared::network::ObservationBatch;
+use throng_shared::wire::SampledTransition;
+
+/// A batch in host memory, reused from one sample to the next.
+#[derive(Debug, Clone)]
+pub struct HostBatch {
+    /// s: `[B, beams, FRAMES]` and `[B, STATE_DIM]`.
+    pub obs: ObservationBatch,
+    /// s': the same shapes.
+    pub next: ObservationBatch,
+    /// Discrete action indices `[B]`.
+    pub action_index: Vec<i64>,
+    /// Continuous actions `[B, action_dim]`.
+    pub action: Vec<f32>,
+    /// n-step returns `[B]`.
+    pub reward: Vec<f32>,
+    /// γ^k, 0 at terminal states `[B]`.
+    pub discount: Vec<f32>,
+    /// Importance weights `[B]`.
+    pub weight: Vec<f32>,
+    /// Replay keys, for the priority updates.
+    pub keys: Vec<u64>,
+    action_dim: usize,
+}
+
+/// A batch as tensors on the training device.
+#[derive(Debug, Clone)]
+pub struct DeviceBatch {
+    /// `[B, beams, FRAMES]`.
+    pub scans: Tensor<3>,
+    /// `[B, STATE_DIM]`.
+    pub state: Tensor<2>,
+    /// `[B, beams, FRAMES]`.
+    pub next_scans: Tensor<3>,
+    /// `[B, STATE_DIM]`.
+    pub next_state: Tensor<2>,
+    /// `[B, 1]`.
+    pub action_index: Tensor<2, Int>,
+    /// `[B, action_dim]`.
+    pub action: Tensor<2>,
+    /// `[B, 1]`.
+    pub reward: Tensor<2>,
+    /// `[B, 1]`.
+    pub discount: Tensor<2>,
+    /// `[B, 1]`.
+    pub weight: Tensor<2>,
+    /// The replay keys, in batch order.
+    pub keys: Vec<u64>,
+}
+
+impl HostBatch {
+    /// An empty batch for `config`'s observations and actions.
+    pub fn new(config: &Config) -> Self {
+        Self {
+            obs: ObservationBatch::for_config(config),
+            next: ObservationBatch::for_config(config),
+            action_index: Vec::new(),
+            action: Vec::new(),
+            reward: Vec::new(),
+            discount: Vec::new(),
+            weight: Vec::new(),
+            keys: Vec::new(),
+            action_dim: config.continuous_action_dim(),
+        }
+    }
+
+    /// Transitions in the batch.
+    pub fn len(&self) -> usize {
+        self.keys.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.keys.is_empty()
+    }
+
+    /// Refills the batch from sampled transitions.
+    pub fn fill(&mut self, items: &[SampledTransition]) {
+        self.obs.clear();
+        self.next.clear();
+        self.action_index.clear();
+        self.action.clear();
+        self.reward.clear();
+        self.discount.clear();
+        self.weight.clear();
+        self.keys.clear();
+        for item in items {
+            let t = &item.transition;
+            self.obs.push(&t.obs);
+            self.next.push(&t.next_obs);
+            self.action_index.push(i64::from(t.action_index));
+            self.action.extend_from_slice(&t.action[..self.action_dim]);
+            self.reward.push(t.reward);
+            self.discount.push(t.discount);
+            self.weight.push(item.weight);
+            self.keys.push(item.key);
+        }
+    }
+
+    /// The batch as tensors on `device`.
+    pub fn to_device(&self, device: &Device) -> DeviceBatch {
+        let b = self.len();
+        let (scans, state) = self.obs.to_tensors(device);
+        let (next_scans, next_state) = self.next.to_tensors(device);
+        let column = |v: &[f32]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [b, 1]), device);
+        // A continuous action of a discrete (DQN) transition is unused: actions are always laid
+        // out, the agents read what they need.
+        DeviceBatch {
+            scans,
+            state,
+            next_scans,
+            next_state,
+            action_index: Tensor::<2, Int>::from_data(TensorData::new(self.action_index.clone(), [b, 1]), device),
+            action: Tensor::from_data(TensorData::new(self.action.clone(), [b, self.action_dim]), device),
+            reward: column(&self.reward),
+            discount: column(&self.discount),
+            weight: column(&self.weight),
+            keys: self.keys.clone(),
+        }
+    }
+}

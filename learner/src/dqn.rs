@@ -1,0 +1,177 @@
+//! Deep Q-learning with experience replay (Mnih et al. 2015; the thesis's Algorithm 2).
+//!
+//! One update, in the algorithm's order:
+//! 1. a minibatch of transitions (s, a, R, γ^k, s') from the replay (sampled by the server);
+//! 2. the target y = R + γ^k · Q̂(s', argmax_a Q(s', a)) (double DQN) or R + γ^k max_a Q̂(s', a),
+//!    with γ^k = 0 when s' is terminal;
+//! 3. a gradient step on the Huber loss of y − Q(s, a), weighted by the importance weights;
+//! 4. every C updates, Q̂ ← Q.
+//!
+//! Where this differs from the paper:
+//! 1. Double DQN targets (van Hasselt 2016) and n-step returns (Sutton 1988; the replay holds
+//!    n-step transitions assembled by the actors), both switchable.
+//! 2. Prioritized replay (Schaul 2016): the loss is weighted by importance weights and |y − Q|
+//!    goes back to the replay as the new priority.
+//! 3. Adam instead of RMSProp, and the gradient clipped by its global norm.
+//! 4. Optional dueling heads (Wang 2016), inside the network.
+
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+
+use crate::batch::DeviceBatch;
+use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
+use crate::optim::{adam, clip_global_norm, huber};
+use throng_shared::config::{Config, DqnConfig};
+use throng_shared::network::{NetworkSpec, QNetwork, initialize};
+use throng_shared::seed::Rng;
+
+/// What one update reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateOutput {
+    /// The (weighted) loss.
+    pub loss: f32,
+    /// Mean Q(s, a) over the batch.
+    pub mean_q: f32,
+    /// |y − Q(s, a)| per transition: the new priorities.
+    pub td_abs: Vec<f32>,
+    /// The gradient's global norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// The TD target y = R + γ^k · Q̂(s', a*), a* = argmax_a Q(s', a) when the online network's
+/// values `next_q_online` are given (double DQN), else the target's own argmax. All `[B, ·]`.
+pub fn td_target(
+    reward: Tensor<2>,
+    discount: Tensor<2>,
+    next_q_target: Tensor<2>,
+    next_q_online: Option<Tensor<2>>,
+) -> Tensor<2> {
+    let next_value = match next_q_online {
+        Some(online) => next_q_target.gather(1, online.argmax(1)),
+        None => next_q_target.max_dim(1),
+    };
+    reward + discount * next_value
+}
+
+/// The DQN agent: online and target networks and the optimiser.
+pub struct Dqn {
+    config: DqnConfig,
+    online: QNetwork,
+    target: QNetwork,
+    optimizer: ModuleOptimizer,
+    updates: u64,
+}
+
+impl Dqn {
+    /// A fresh agent: the online network initialised from `rng` on `device` (autodiff), the
+    /// target a copy of it.
+    pub fn new(config: &Config, device: &Device, rng: &mut Rng) -> Self {
+        let online = initialize(QNetwork::new(&NetworkSpec::q_network(config), device), rng);
+        Self {
+            config: config.dqn.clone(),
+            target: online.valid(),
+            online,
+            optimizer: adam(),
+            updates: 0,
+        }
+    }
+
+    /// Updates performed.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// One update on `batch` (see the module docs).
+    pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
+        let c = &self.config;
+        // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
+        let next_q_target = self.target.forward(batch.next_scans.clone(), batch.next_state.clone());
+        let next_q_online = c
+            .double
+            .then(|| self.online.valid().forward(batch.next_scans.clone(), batch.next_state.clone()));
+        let y = td_target(batch.reward.clone(), batch.discount.clone(), next_q_target, next_q_online);
+
+        // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a).
+        let q = self
+            .online
+            .forward(batch.scans.clone(), batch.state.clone())
+            .gather(1, batch.action_index.clone()); // [B, 1]
+        let td = y - q.clone();
+        let loss = (huber(td.clone(), c.huber_delta) * batch.weight.clone()).mean();
+
+        let mut grads = GradientsParams::from_grads(loss.backward(), &self.online);
+        let grad_norm = clip_global_norm(&self.online, &mut grads, c.grad_clip_norm);
+        self.online = self.optimizer.step(c.learning_rate, self.online.clone(), grads);
+        self.updates += 1;
+
+        // 4. Every C updates, Q̂ ← Q.
+        if self.updates % c.target_update_interval == 0 {
+            self.target = self.online.valid();
+        }
+        UpdateOutput {
+            loss: loss.into_scalar::<f32>(),
+            mean_q: q.mean().into_scalar::<f32>(),
+            td_abs: td.abs().into_data().iter::<f32>().collect(),
+            grad_norm: grad_norm as f32,
+        }
+    }
+
+    /// The network the actors act with (a plain copy of the online network).
+    pub fn acting_network(&self) -> QNetwork {
+        self.online.valid()
+    }
+
+    /// Writes the agent's parts into a checkpoint.
+    pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
+        w.module("online.bpk", &self.online)?;
+        w.module("target.bpk", &self.target)?;
+        w.optimizer("adam.bpk", &self.optimizer)
+    }
+
+    /// Restores the agent's parts from a checkpoint taken after `updates` updates.
+    pub fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
+        self.online = r.module("online.bpk", self.online.clone())?;
+        self.target = r.module("target.bpk", self.target.clone())?;
+        self.optimizer = r.optimizer("adam.bpk", adam())?;
+        self.updates = updates;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(values: &[f32], rows: usize) -> Tensor<2> {
+        let cols = values.len() / rows;
+        Tensor::from_data(TensorData::new(values.to_vec(), [rows, cols]), &Device::flex())
+    }
+
+    #[test]
+    fn double_dqn_targets_match_hand_computed_values() {
+        // Two transitions, three actions.
+        let reward = t(&[1.0, -0.5], 2);
+        let discount = t(&[0.9, 0.0], 2); // the second is terminal
+        let next_q_target = t(&[2.0, 5.0, 1.0, 3.0, 4.0, 9.0], 2);
+        let next_q_online = t(&[0.1, 0.2, 0.9, 7.0, 0.0, 0.0], 2);
+        // Double: a* = [2, 0] from the online net, valued by the target: 1.0 and 3.0.
+        let y: Vec<f32> = td_target(reward.clone(), discount.clone(), next_q_target.clone(), Some(next_q_online))
+            .into_data()
+            .iter::<f32>()
+            .collect();
+        assert_eq!(y, vec![1.0 + 0.9 * 1.0, -0.5]);
+        // Plain DQN: max of the target: 5.0 (and nothing after the terminal one).
+        let y: Vec<f32> = td_target(reward, discount, next_q_target, None).into_data().iter::<f32>().collect();
+        assert_eq!(y, vec![1.0 + 0.9 * 5.0, -0.5]);
+    }
+
+    #[test]
+    fn an_n_step_transition_bootstraps_with_gamma_to_the_k() {
+        // R = 1 + 0.9·2 + 0.81·3 = 5.23 over k = 3 steps, γ³ = 0.729, Q̂(s', a*) = 10.
+        let y: Vec<f32> = td_target(t(&[5.23], 1), t(&[0.729], 1), t(&[10.0, 2.0], 1), None)
+            .into_data()
+            .iter::<f32>()
+            .collect();
+        assert!((y[0] - (5.23 + 7.29)).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,437 @@
+//! The learner process: takes batches from the pipeline, updates the agent, sends the new
+//! priorities back, publishes weights every K updates, checkpoints every T updates, and
+//! writes `metrics.jsonl`.
+//!
+//! Asynchronous mode runs as fast as batches come. Lockstep mode runs rounds: exactly
+//! `updates_per_round` updates on batches that the replay server samples only after the
+//! round's transitions and all earlier priority updates are in, then weights tagged with the
+//! round (the actors wait for them). A round whose table is still below `replay.min_size`
+//! makes no updates.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use iceoryx2::port::publisher::Publisher;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value, json};
+
+use crate::agent::Agent;
+use crate::batch::DeviceBatch;
+use crate::checkpoint::{CheckpointReader, CheckpointWriter, prune};
+use crate::dqn::UpdateOutput;
+use crate::metrics::{EpisodeWindow, MetricsWriter, episode_record};
+use crate::optim::training_device;
+use crate::pipeline::{Demand, Delivery, Pipeline};
+use throng_shared::config::Config;
+use throng_shared::run::RunDir;
+use throng_shared::seed::{Rng, Stream, derive};
+use throng_shared::services::{self, Ipc, Janitor, MAX_PRIORITY_UPDATES, RunNamespace};
+use throng_shared::weights::{self, PolicyFile, Publication};
+use throng_shared::wire::{EpisodeStats, LearnerStatus, PriorityUpdate, ReplayStats, WeightsHeader};
+
+/// Counters a checkpoint carries besides the networks.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    /// Updates performed.
+    pub updates: u64,
+    /// Latest weights version published.
+    pub weights_version: u64,
+    /// Env steps of the episodes reported so far.
+    pub env_steps: u64,
+    /// Episodes reported so far.
+    pub episodes: u64,
+    /// Lockstep rounds completed.
+    pub round: u64,
+    /// Priority messages sent.
+    pub priority_messages: u64,
+    /// Curriculum stage.
+    pub stage: u32,
+    /// The current crowd size.
+    pub pedestrians: u32,
+    /// The learner's generator (network initialisation; kept for completeness of resumes).
+    pub rng: Option<Rng>,
+}
+
+/// What the learner reports at exit (`reports/learner.json`).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LearnerReport {
+    /// Updates performed, including before a resume.
+    pub updates: u64,
+    /// Updates performed by this process.
+    pub updates_this_run: u64,
+    /// Latest weights version published.
+    pub weights_version: u64,
+    /// Episodes reported by the actors.
+    pub episodes: u64,
+    /// Share of this process's time spent waiting for batches.
+    pub data_wait: f64,
+    /// Updates per second in this process.
+    pub updates_per_second: f64,
+    /// The update count of the checkpoint this process resumed from (0: a fresh start).
+    pub resumed_from: u64,
+}
+
+/// The learner.
+pub struct Learner {
+    config: Config,
+    run_dir: RunDir,
+    agent: Agent,
+    state: LearnerState,
+    resumed_from: u64,
+}
+
+impl Learner {
+    /// A fresh learner, or, with `resume`, one continuing from the newest complete checkpoint
+    /// of the run (a fresh one when there is none).
+    pub fn new(config: &Config, run_dir: RunDir, resume: bool) -> Result<Self> {
+        let device = training_device(config.learner.backend);
+        let mut rng = Rng::new(derive(config.run.seed, Stream::NetworkInit, &[]));
+        let mut agent = Agent::new(config, &device, &mut rng);
+        let first_stage = config.curriculum.stages.first().map(|s| s.pedestrians);
+        let mut state = LearnerState {
+            pedestrians: first_stage.unwrap_or(config.scenario.pedestrians) as u32,
+            rng: Some(rng),
+            ..LearnerState::default()
+        };
+        let mut resumed_from = 0;
+        if resume {
+            if let Some(reader) = CheckpointReader::newest(&run_dir.checkpoints_dir()) {
+                state = reader.json("state.json")?;
+                agent.load(&reader, state.updates)?;
+                resumed_from = state.updates;
+                tracing::info!(updates = state.updates, dir = %reader.dir().display(), "resumed");
+            } else {
+                tracing::info!("no complete checkpoint to resume from: starting fresh");
+            }
+        }
+        Ok(Self {
+            config: config.clone(),
+            run_dir,
+            agent,
+            state,
+            resumed_from,
+        })
+    }
+
+    /// The agent.
+    pub fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    /// The counters.
+    pub fn state(&self) -> &LearnerState {
+        &self.state
+    }
+
+    /// One update on `batch`, counted.
+    pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
+        let out = self.agent.update(batch);
+        self.state.updates = self.agent.updates();
+        out
+    }
+
+    /// Writes a checkpoint of the current state; returns its directory.
+    pub fn checkpoint(&self) -> Result<std::path::PathBuf> {
+        let root = self.run_dir.checkpoints_dir();
+        let mut w = CheckpointWriter::create(&root, self.state.updates)?;
+        self.agent.save(&mut w)?;
+        w.json("state.json", &self.state)?;
+        w.bytes("config.toml", self.config.to_toml().as_bytes())?;
+        let (values, layout_id) = self.agent.acting_weights();
+        let policy = PolicyFile {
+            config: self.config.clone(),
+            header: weights::header(&values, layout_id, self.publication()),
+            values,
+        };
+        policy.write(&w.dir().join("policy.weights"))?;
+        w.adopt("policy.weights")?;
+        match self.agent.export_safetensors(&w.dir().join("policy.safetensors")) {
+            Ok(()) => w.adopt("policy.safetensors")?,
+            Err(e) => tracing::warn!("safetensors export failed: {e}"),
+        }
+        let dir = w.finish()?;
+        prune(&root, self.config.learner.keep_checkpoints);
+        Ok(dir)
+    }
+
+    fn publication(&self) -> Publication {
+        Publication {
+            version: self.state.weights_version,
+            learner_step: self.state.updates,
+            round: self.state.round,
+            pedestrians: self.state.pedestrians,
+            stage: self.state.stage,
+        }
+    }
+
+    fn publish_weights(&mut self, publisher: &Publisher<Ipc, [f32], WeightsHeader>) -> Result<()> {
+        self.state.weights_version += 1;
+        let (values, layout_id) = self.agent.acting_weights();
+        let mut sample = publisher.loan_slice_uninit(values.len()).context("loaning a weights sample")?;
+        *sample.user_header_mut() = weights::header(&values, layout_id, self.publication());
+        sample.write_from_slice(&values).send().context("publishing weights")?;
+        Ok(())
+    }
+
+    fn send_priorities(
+        &mut self,
+        publisher: &Publisher<Ipc, [PriorityUpdate], ()>,
+        keys: &[u64],
+        out: &UpdateOutput,
+    ) -> Result<()> {
+        let sample = publisher.loan_slice_uninit(keys.len()).context("loaning a priorities sample")?;
+        let sample = sample.write_from_fn(|i| PriorityUpdate {
+            key: keys[i],
+            priority: out.td_abs[i],
+            reserved: 0,
+        });
+        sample.send().context("sending priorities")?;
+        self.state.priority_messages += 1;
+        Ok(())
+    }
+
+    /// Runs until SIGINT/SIGTERM, `learner.max_updates`, or the last lockstep round; then
+    /// checkpoints and writes its report.
+    pub fn run(mut self, ns: &RunNamespace) -> Result<LearnerReport> {
+        throng_shared::run::write_atomic(&self.run_dir.config_file(), self.config.to_toml().as_bytes())
+            .context("writing the run's config.toml")?;
+        let node = ns.node("learner")?;
+        let _janitor = Janitor::spawn(ns, "learner-janitor", Duration::from_millis(100));
+        let (values, _) = self.agent.acting_weights();
+        let weights_pub = services::open_weights(&node, ns, &self.config)?
+            .publisher_builder()
+            .initial_max_slice_len(values.len())
+            .create()
+            .context("publishing weights")?;
+        let priorities_pub = services::open_priorities(&node, ns, &self.config)?
+            .publisher_builder()
+            .initial_max_slice_len(MAX_PRIORITY_UPDATES)
+            .create()
+            .context("publishing priorities")?;
+        let episodes = services::open_episodes(&node, ns, &self.config)?
+            .subscriber_builder()
+            .create()
+            .context("subscribing to episodes")?;
+        let status_pub = services::open_learner_status(&node, ns, &self.config)?
+            .publisher_builder()
+            .create()
+            .context("publishing learner status")?;
+        let replay_stats = services::open_replay_stats(&node, ns, &self.config)?
+            .subscriber_builder()
+            .create()
+            .context("subscribing to replay stats")?;
+        let mut metrics = MetricsWriter::open(&self.run_dir.metrics_file())
+            .with_context(|| format!("opening {}", self.run_dir.metrics_file().display()))?;
+
+        // The actors act only once weights arrive: publish the initial (or resumed) ones now.
+        self.publish_weights(&weights_pub)?;
+        tracing::info!(
+            version = self.state.weights_version,
+            params = values.len(),
+            algorithm = ?self.config.run.algorithm,
+            "weights published; learning"
+        );
+        let pipeline = Pipeline::spawn(&self.config, ns);
+
+        let started = Instant::now();
+        let mut period = Period::new();
+        let mut replay = ReplayStats::default();
+        let mut fixed_states: Option<(burn::prelude::Tensor<3>, burn::prelude::Tensor<2>)> = None;
+        let mut data_wait = Duration::ZERO;
+        let mut pending_episodes: Vec<EpisodeStats> = Vec::new();
+        let lockstep = self.config.lockstep.clone();
+        let report_every = Duration::from_secs_f64(self.config.learner.report_interval);
+        let max_updates = self.config.learner.max_updates;
+
+        'run: loop {
+            if node.wait(Duration::ZERO).is_err() || (max_updates > 0 && self.state.updates >= max_updates) {
+                break;
+            }
+            while let Some(sample) = episodes.receive().context("receiving episodes")? {
+                pending_episodes.push(*sample.payload());
+            }
+            while let Some(sample) = replay_stats.receive().context("receiving replay stats")? {
+                replay = *sample.payload();
+            }
+            if lockstep.enabled {
+                let round = self.state.round + 1;
+                for _ in 0..lockstep.updates_per_round {
+                    pipeline.demand(Demand {
+                        min_round: round,
+                        priority_updates_sent: self.state.priority_messages,
+                    });
+                    let wait = Instant::now();
+                    let delivery = loop {
+                        if node.wait(Duration::ZERO).is_err() {
+                            break 'run;
+                        }
+                        if let Some(d) = pipeline.next(Duration::from_millis(10))? {
+                            break d;
+                        }
+                    };
+                    data_wait += wait.elapsed();
+                    let Delivery::Batch(fetched) = delivery else {
+                        break; // below min_size: this round makes no updates
+                    };
+                    fixed_states.get_or_insert_with(|| (fetched.batch.scans.clone(), fetched.batch.state.clone()));
+                    let out = self.update(&fetched.batch);
+                    self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
+                    period.add(&out);
+                }
+                self.state.round = round;
+                // Episodes are written per round, in a fixed order, so the file does not depend
+                // on which actor's message arrived first.
+                while let Some(sample) = episodes.receive().context("receiving episodes")? {
+                    pending_episodes.push(*sample.payload());
+                }
+                pending_episodes.sort_by_key(|e| (e.round, e.actor_id, e.env_id, e.episode));
+                for e in pending_episodes.drain(..) {
+                    self.state.episodes += 1;
+                    self.state.env_steps += u64::from(e.steps);
+                    period.window.add(&e, self.state.weights_version);
+                    metrics.write(&episode_record(&e))?;
+                }
+                self.publish_weights(&weights_pub)?;
+                let record = self.learner_record(&mut period, &replay, fixed_states.as_ref(), started, data_wait);
+                metrics.write(&record)?;
+                metrics.flush()?;
+                if lockstep.rounds > 0 && round >= lockstep.rounds {
+                    break;
+                }
+                continue;
+            }
+
+            for e in pending_episodes.drain(..) {
+                self.state.episodes += 1;
+                self.state.env_steps += u64::from(e.steps);
+                period.window.add(&e, self.state.weights_version);
+                metrics.write(&episode_record(&e))?;
+            }
+            let wait = Instant::now();
+            let delivery = pipeline.next(Duration::from_millis(10))?;
+            data_wait += wait.elapsed();
+            if let Some(Delivery::Batch(fetched)) = delivery {
+                fixed_states.get_or_insert_with(|| (fetched.batch.scans.clone(), fetched.batch.state.clone()));
+                let out = self.update(&fetched.batch);
+                self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
+                period.add(&out);
+                if self.state.updates % self.config.learner.publish_interval == 0 {
+                    self.publish_weights(&weights_pub)?;
+                }
+                if self.state.updates % self.config.learner.checkpoint_interval == 0 {
+                    self.checkpoint()?;
+                }
+            }
+            if period.started.elapsed() >= report_every {
+                let record = self.learner_record(&mut period, &replay, fixed_states.as_ref(), started, data_wait);
+                metrics.write(&record)?;
+                metrics.flush()?;
+                let _ = status_pub.send_copy(LearnerStatus {
+                    updates: self.state.updates,
+                    weights_version: self.state.weights_version,
+                    loss: record["losses/loss"].as_f64().unwrap_or(0.0) as f32,
+                    data_wait: record["wall"]["data_wait"].as_f64().unwrap_or(0.0) as f32,
+                });
+            }
+        }
+
+        drop(pipeline);
+        let dir = self.checkpoint()?;
+        metrics.flush()?;
+        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+        let report = LearnerReport {
+            updates: self.state.updates,
+            updates_this_run: self.state.updates - self.resumed_from,
+            weights_version: self.state.weights_version,
+            episodes: self.state.episodes,
+            data_wait: data_wait.as_secs_f64() / elapsed,
+            updates_per_second: (self.state.updates - self.resumed_from) as f64 / elapsed,
+            resumed_from: self.resumed_from,
+        };
+        self.run_dir.write_report("learner", &report).context("writing the learner report")?;
+        tracing::info!(updates = report.updates, checkpoint = %dir.display(), "learner done");
+        Ok(report)
+    }
+
+    fn learner_record(
+        &self,
+        period: &mut Period,
+        replay: &ReplayStats,
+        fixed: Option<&(burn::prelude::Tensor<3>, burn::prelude::Tensor<2>)>,
+        started: Instant,
+        data_wait: Duration,
+    ) -> Value {
+        let mut fields = Map::new();
+        fields.insert("kind".into(), json!("learner"));
+        fields.insert("updates".into(), json!(self.state.updates));
+        fields.insert("env_steps".into(), json!(self.state.env_steps));
+        fields.insert("episodes".into(), json!(self.state.episodes));
+        if self.config.lockstep.enabled {
+            fields.insert("round".into(), json!(self.state.round));
+        }
+        let n = period.updates.max(1) as f64;
+        fields.insert("losses/loss".into(), json!(period.loss / n));
+        fields.insert("losses/mean_q".into(), json!(period.mean_q / n));
+        fields.insert("losses/grad_norm".into(), json!(period.grad_norm / n));
+        if let Some((scans, state)) = fixed {
+            fields.insert("losses/fixed_max_q".into(), json!(self.agent.mean_max_q(scans.clone(), state.clone())));
+        }
+        period.window.fields(&mut fields);
+        fields.insert("charts/pedestrians".into(), json!(self.state.pedestrians));
+        if !self.config.lockstep.enabled {
+            fields.insert("replay/size".into(), json!(replay.size));
+        }
+        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+        let period_s = period.started.elapsed().as_secs_f64().max(1e-9);
+        fields.insert(
+            "wall".into(),
+            json!({
+                "time_s": elapsed,
+                "updates_per_s": period.updates as f64 / period_s,
+                "env_steps_per_s": period.window.steps as f64 / period_s,
+                "data_wait": data_wait.as_secs_f64() / elapsed,
+            }),
+        );
+        tracing::info!(
+            updates = self.state.updates,
+            updates_per_s = (period.updates as f64 / period_s).round(),
+            loss = period.loss / n,
+            episodes = self.state.episodes,
+            success = period.window.success_rate(),
+            weights = self.state.weights_version,
+            "report"
+        );
+        *period = Period::new();
+        Value::Object(fields)
+    }
+}
+
+/// Sums over one report period.
+struct Period {
+    started: Instant,
+    updates: u64,
+    loss: f64,
+    mean_q: f64,
+    grad_norm: f64,
+    window: EpisodeWindow,
+}
+
+impl Period {
+    fn new() -> Self {
+        Self {
+            started: Instant::now(),
+            updates: 0,
+            loss: 0.0,
+            mean_q: 0.0,
+            grad_norm: 0.0,
+            window: EpisodeWindow::default(),
+        }
+    }
+
+    fn add(&mut self, out: &UpdateOutput) {
+        self.updates += 1;
+        self.loss += f64::from(out.loss);
+        self.mean_q += f64::from(out.mean_q);
+        self.grad_norm += f64::from(out.grad_norm);
+    }
+}

@@ -1,0 +1,200 @@
+//! The learner's data pipeline: a background thread requests batches from the replay server
+//! over `sample`, fills a host batch straight from the response and turns it into tensors,
+//! while the learner's thread runs the current update.
+//!
+//! Asynchronous mode keeps up to `learner.prefetch` batches ready. Lockstep mode fetches only
+//! on demand, so that every request carries the round and the count of priority updates sent
+//! before it (the replay server answers only once both have been applied).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
+
+use crate::batch::{DeviceBatch, HostBatch};
+use throng_shared::config::Config;
+use throng_shared::network::device;
+use throng_shared::services::{self, RunNamespace};
+use throng_shared::wire::{SampleRequest, SampleStatus};
+
+/// What the pipeline hands over.
+pub enum Delivery {
+    /// A batch.
+    Batch(Fetched),
+    /// Lockstep: the table is below `replay.min_size` for the requested round.
+    NotEnoughData,
+}
+
+/// A batch ready for an update.
+pub struct Fetched {
+    /// The tensors.
+    pub batch: DeviceBatch,
+    /// Time the pipeline waited for the replay server (not enough data, rate limited).
+    pub server_wait: Duration,
+}
+
+/// What lockstep mode asks for.
+#[derive(Debug, Clone, Copy)]
+pub struct Demand {
+    /// The round that must be inserted.
+    pub min_round: u64,
+    /// Priority messages sent before this request.
+    pub priority_updates_sent: u64,
+}
+
+/// The running pipeline.
+pub struct Pipeline {
+    batches: Receiver<Result<Delivery>>,
+    demands: Option<Sender<Demand>>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Pipeline {
+    /// Starts the pipeline of `config` in `ns`.
+    pub fn spawn(config: &Config, ns: &RunNamespace) -> Self {
+        let lockstep = config.lockstep.enabled;
+        let depth = if lockstep { 1 } else { config.learner.prefetch.min(services::MAX_REQUESTS_IN_FLIGHT) };
+        let (tx, batches) = channel::bounded(depth);
+        let (demand_tx, demand_rx) = if lockstep {
+            let (t, r) = channel::unbounded();
+            (Some(t), Some(r))
+        } else {
+            (None, None)
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let (config, ns, flag) = (config.clone(), ns.clone(), stop.clone());
+        let handle = std::thread::Builder::new()
+            .name("learner-pipeline".into())
+            .spawn(move || {
+                if let Err(e) = fetch_loop(&config, &ns, &tx, demand_rx.as_ref(), &flag) {
+                    let _ = tx.send(Err(e));
+                }
+            })
+            .ok();
+        Self {
+            batches,
+            demands: demand_tx,
+            stop,
+            handle,
+        }
+    }
+
+    /// Lockstep: asks for the next batch.
+    pub fn demand(&self, demand: Demand) {
+        if let Some(tx) = &self.demands {
+            let _ = tx.send(demand);
+        }
+    }
+
+    /// The next batch, or `None` if none arrived within `timeout`.
+    pub fn next(&self, timeout: Duration) -> Result<Option<Delivery>> {
+        match self.batches.recv_timeout(timeout) {
+            Ok(fetched) => fetched.map(Some),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => bail!("the learner's data pipeline stopped"),
+        }
+    }
+}
+
+impl Drop for Pipeline {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        // Unblocks a thread waiting to hand over a batch.
+        while self.batches.try_recv().is_ok() {}
+        self.demands = None;
+        if let Some(handle) = self.handle.take() {
+            let _ = handle.join();
+        }
+    }
+}
+
+fn fetch_loop(
+    config: &Config,
+    ns: &RunNamespace,
+    tx: &Sender<Result<Delivery>>,
+    demands: Option<&Receiver<Demand>>,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let node = ns.quiet_node("learner-pipeline")?;
+    let client = services::open_sample(&node, ns, config)?
+        .client_builder()
+        .create()
+        .context("creating the sample client")?;
+    let device = device(config.learner.backend);
+    let mut host = HostBatch::new(config);
+    let batch_size = config.batch_size() as u32;
+    'request: while !stop.load(Ordering::Relaxed) {
+        let demand = match demands {
+            Some(rx) => match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(d) => Some(d),
+                Err(RecvTimeoutError::Timeout) => continue,
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+            },
+            None => None,
+        };
+        let request = SampleRequest {
+            batch_size,
+            reserved: 0,
+            beta: -1.0,
+            min_round: demand.map_or(0, |d| d.min_round),
+            priority_updates_sent: demand.map_or(0, |d| d.priority_updates_sent),
+        };
+        let mut server_wait = Duration::ZERO;
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            let attempt = Instant::now();
+            let pending = client.send_copy(request).context("sending a sample request")?;
+            let response = loop {
+                if let Some(r) = pending.receive().context("receiving a sample response")? {
+                    break Some(r);
+                }
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(());
+                }
+                if pending.number_of_server_connections() == 0 {
+                    // No replay server (yet, or it is restarting): ask again shortly.
+                    break None;
+                }
+                std::thread::sleep(Duration::from_micros(20));
+            };
+            let Some(response) = response else {
+                std::thread::sleep(Duration::from_millis(20));
+                server_wait += attempt.elapsed();
+                continue;
+            };
+            let status = response.user_header().status;
+            if status == SampleStatus::Ok as u32 {
+                host.fill(response.payload());
+                break;
+            }
+            if status == SampleStatus::Refused as u32 {
+                bail!("the replay server refused a sample of {batch_size}");
+            }
+            if demand.is_some() && status == SampleStatus::NotEnoughData as u32 {
+                // Lockstep: the round is in and still too small; the learner skips the round.
+                drop(response);
+                if tx.send(Ok(Delivery::NotEnoughData)).is_err() {
+                    return Ok(());
+                }
+                continue 'request;
+            }
+            drop(response);
+            std::thread::sleep(Duration::from_millis(1));
+            server_wait += attempt.elapsed();
+        }
+        let fetched = Fetched {
+            batch: host.to_device(&device),
+            server_wait,
+        };
+        if tx.send(Ok(Delivery::Batch(fetched))).is_err() {
+            return Ok(());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,53 @@
+//! The whole loop as separate processes: 1 replay server, 1 learner, 2 actors.
+
+use std::time::Duration;
+use throng_tests::{SMALL, TestRun, wait_until};
+
+#[test]
+fn transitions_flow_without_loss_the_learner_updates_and_weights_reach_the_actors() {
+    let run = TestRun::new("loop", SMALL);
+    let mut replay = run.spawn("replay-server", &["--actors", "2"], "replay");
+    let mut learner = run.spawn("learner", &["run"], "learner");
+    let mut actors: Vec<_> = (0..2)
+        .map(|i| {
+            let id = i.to_string();
+            run.spawn("actor", &["run", "--actor-id", &id, "--actors", "2"], &format!("actor-{i}"))
+        })
+        .collect();
+
+    // Run until the learner has made a good number of updates (it reports every second).
+    let learned = wait_until(Duration::from_secs(240), || {
+        run.metrics()
+            .iter()
+            .any(|r| r["kind"] == "learner" && r["updates"].as_u64().unwrap_or(0) >= 60)
+    });
+    assert!(learned, "the learner made too few updates; its log:\n{}", learner.log_text());
+
+    // Orderly shutdown: actors (they flush), then the learner, then the replay server.
+    for a in &actors {
+        a.signal(libc::SIGTERM);
+    }
+    for a in &mut actors {
+        assert!(a.wait(Duration::from_secs(30)).success(), "actor failed:\n{}", a.log_text());
+    }
+    learner.signal(libc::SIGTERM);
+    assert!(learner.wait(Duration::from_secs(60)).success(), "learner failed:\n{}", learner.log_text());
+    replay.signal(libc::SIGTERM);
+    assert!(replay.wait(Duration::from_secs(30)).success(), "replay failed:\n{}", replay.log_text());
+
+    let sent: u64 = (0..2).map(|i| run.report(&format!("actor-{i}"))["transitions_sent"].as_u64().unwrap()).sum();
+    let replay_report = run.report("replay-server");
+    assert!(sent > 0);
+    assert_eq!(replay_report["received"].as_u64().unwrap(), sent, "every sent transition was received");
+    assert_eq!(replay_report["lost"].as_u64().unwrap(), 0);
+    assert_eq!(replay_report["sequence_gaps"].as_u64().unwrap(), 0);
+    let rejected: u64 = replay_report["rejected"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(replay_report["inserted"].as_u64().unwrap() + rejected, sent);
+    for i in 0..2 {
+        let actor = run.report(&format!("actor-{i}"));
+        assert_eq!(actor["transitions_dropped"].as_u64().unwrap(), 0);
+        assert!(actor["weights_loaded"].as_u64().unwrap() >= 2, "actor {i} loaded {}", actor["weights_loaded"]);
+    }
+    assert!(run.report("learner")["updates"].as_u64().unwrap() > 0);
+    assert!(run.shm_files().is_empty(), "left in /dev/shm: {:?}", run.shm_files());
+}
