@@ -222,7 +222,9 @@ fn run(cli: Cli) -> Result<()> {
             let _span = tracing::info_span!("actor", id = actor_id).entered();
             let ns = RunNamespace::new(&run_id)?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
-            Actor::new(&config, identity, run_dir).run(&ns).context("actor failed")?;
+            let result = Actor::new(&config, identity, run_dir).run(&ns);
+            throng_shared::services::remove_run_files_if_last(&ns);
+            result.context("actor failed")?;
         }
         Command::Eval {
             config,
@@ -301,7 +303,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::Evaluate { config, run_id } => {
             let config = config.load()?;
             let _span = tracing::info_span!("evaluator").entered();
-            evaluator::run(&config, &RunNamespace::new(&run_id)?)?;
+            let ns = RunNamespace::new(&run_id)?;
+            let result = evaluator::run(&config, &ns);
+            throng_shared::services::remove_run_files_if_last(&ns);
+            result?;
         }
     }
     Ok(())

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value, json};
 
@@ -243,9 +244,16 @@ impl Learner {
         let report_every = Duration::from_secs_f64(self.config.learner.report_interval);
         let max_updates = self.config.learner.max_updates;
 
+        let mut last_connect = Instant::now();
         'run: loop {
             if node.wait(Duration::ZERO).is_err() || (max_updates > 0 && self.state.updates >= max_updates) {
                 break;
+            }
+            if last_connect.elapsed() >= Duration::from_millis(50) {
+                // Delivers the newest weights (history 1) to actors that subscribed since the
+                // last publication, e.g. a restarted one.
+                last_connect = Instant::now();
+                weights_pub.update_connections().context("connecting weights subscribers")?;
             }
             while let Some(sample) = episodes.receive().context("receiving episodes")? {
                 pending_episodes.push(*sample.payload());
@@ -265,6 +273,7 @@ impl Learner {
                         if node.wait(Duration::ZERO).is_err() {
                             break 'run;
                         }
+                        weights_pub.update_connections().context("connecting weights subscribers")?;
                         if let Some(d) = pipeline.next(Duration::from_millis(10))? {
                             break d;
                         }

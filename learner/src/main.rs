@@ -62,7 +62,9 @@ fn run(cli: Cli) -> Result<()> {
             let _span = tracing::info_span!("learner").entered();
             let ns = RunNamespace::new(&run_id)?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
-            Learner::new(&config, run_dir, resume)?.run(&ns)?;
+            let result = Learner::new(&config, run_dir, resume)?.run(&ns);
+            throng_shared::services::remove_run_files_if_last(&ns);
+            result?;
             Ok(())
         }
     }

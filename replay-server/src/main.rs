@@ -45,6 +45,8 @@ fn run(cli: Cli) -> Result<()> {
     let _span = tracing::info_span!("replay").entered();
     let ns = RunNamespace::new(&cli.run_id)?;
     let run_dir = RunDir::new(&config.run.runs_dir, &cli.run_id);
-    ReplayServer::new(&config, cli.actors, run_dir)?.run(&ns)?;
+    let result = ReplayServer::new(&config, cli.actors, run_dir)?.run(&ns);
+    throng_shared::services::remove_run_files_if_last(&ns);
+    result?;
     Ok(())
 }

@@ -345,6 +345,29 @@ pub fn open_evaluations(
         .map_err(|e| open_error(ns, "evaluations", e))
 }
 
+/// Removes the run's remaining iceoryx2 files when no process of the run is alive any more.
+///
+/// iceoryx2 keeps one management file (`…global_mgmt`) and its directories after the last node
+/// of a configuration closes cleanly; every throng process calls this after it has dropped all
+/// its iceoryx2 objects, so the last one out leaves nothing of the run in `/dev/shm`. Returns
+/// how many files it removed.
+pub fn remove_run_files_if_last(ns: &RunNamespace) -> usize {
+    let mut alive = 0;
+    let _ = Node::<Ipc>::list(ns.iceoryx_config(), |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    });
+    if alive > 0 {
+        return 0;
+    }
+    let files = shm_files(ns);
+    let removed = files.iter().filter(|f| std::fs::remove_file(f).is_ok()).count();
+    let _ = std::fs::remove_dir_all(ns.root_dir());
+    removed
+}
+
 /// Files in `/dev/shm` that belong to the run (by their prefix).
 pub fn shm_files(ns: &RunNamespace) -> Vec<PathBuf> {
     let prefix = ns.file_prefix();

@@ -108,7 +108,7 @@ impl TestRun {
 
 impl Drop for TestRun {
     fn drop(&mut self) {
-        if !std::thread::panicking() {
+        if !std::thread::panicking() && std::env::var_os("THRONG_KEEP_TEST_DIRS").is_none() {
             let _ = std::fs::remove_dir_all(&self.dir);
         }
     }
