@@ -21,7 +21,7 @@ if ! command -v cargo >/dev/null 2>&1; then
 fi
 
 # Builds only what changed (the first build of burn takes about 12 minutes on 2 cores).
-if ! cargo build --release --quiet -p throng-actor -p throng-replay -p throng-learner -p throng-deploy; then
+if ! cargo build --release --quiet --workspace --bins; then
   echo "launch.sh: the release build failed" >&2
   exit 1
 fi

@@ -16,13 +16,15 @@
 //! batch END_OF_ROUND, and waits for the weights that close the round.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use burn::prelude::*;
 use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::PortFactory as _;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::PortFactory as _;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use serde::Serialize;
 
@@ -131,7 +133,9 @@ impl TransitionSender {
         self.sealed += u64::from(b.len);
         self.drain()?;
         if self.retry.is_empty() && self.listening() {
-            send(&self.publisher, &self.staging, &mut self.send_wait)?;
+            if !send(&self.publisher, &self.staging, &mut self.send_wait)? {
+                self.report_dropped += u64::from(self.staging.len);
+            }
         } else {
             self.retry.push_back(self.staging.clone());
             // Bounded: beyond the capacity the oldest queued batches are dropped and counted
@@ -158,7 +162,9 @@ impl TransitionSender {
             if !self.listening() {
                 return Ok(());
             }
-            send(&self.publisher, batch, &mut self.send_wait)?;
+            if !send(&self.publisher, batch, &mut self.send_wait)? {
+                self.report_dropped += u64::from(batch.len);
+            }
             self.retry.pop_front();
         }
         Ok(())
@@ -166,22 +172,27 @@ impl TransitionSender {
 }
 
 /// Copies `batch` into shared memory and sends it, blocking while the subscriber's buffer is
-/// full (back-pressure); the time blocked is added to `wait`.
+/// full (back-pressure); the time blocked is added to `wait`. Returns false when a stopping
+/// actor gave up waiting (the batch is then not delivered).
 fn send(
     publisher: &Publisher<Ipc, TransitionBatch, ()>,
     batch: &TransitionBatch,
     wait: &mut Duration,
-) -> Result<()> {
+) -> Result<bool> {
     let start = Instant::now();
-    let sample = publisher.loan_uninit().context("loaning a transitions sample")?;
-    let delivered = sample.write_payload(*batch).send().context("sending transitions")?;
+    let result = services::send_retrying(publisher, batch);
     *wait += start.elapsed();
-    if delivered == 0 {
-        // The subscriber left between the check and the send: the replay server counts the
-        // batch as lost by its sequence gap when it comes back.
-        tracing::warn!("a transitions batch found no subscriber");
+    match result {
+        Ok(0) => {
+            // The subscriber left between the check and the send: the replay server counts the
+            // batch as lost by its sequence gap when it comes back.
+            tracing::warn!("a transitions batch found no subscriber");
+            Ok(true)
+        }
+        Ok(_) => Ok(true),
+        Err(iceoryx2::port::SendError::UnableToDeliver) => Ok(false),
+        Err(e) => Err(e).context("sending transitions"),
     }
-    Ok(())
 }
 
 /// The actor: environments, network, exploration and services.
@@ -223,9 +234,18 @@ impl Actor {
             envs: (0..k).map(|_| Env::new(config)).collect(),
             episode: vec![0; k],
             explore_rng: vec![Rng::new(0); k],
-            noise: vec![OuNoise { state: [0.0; ACTION_DIM] }; k],
-            nstep: (0..k).map(|_| NStepBuffer::new(config.n_step(), config.gamma())).collect(),
-            awaiting: (0..k).map(|_| Vec::with_capacity(config.n_step() + 1)).collect(),
+            noise: vec![
+                OuNoise {
+                    state: [0.0; ACTION_DIM]
+                };
+                k
+            ],
+            nstep: (0..k)
+                .map(|_| NStepBuffer::new(config.n_step(), config.gamma()))
+                .collect(),
+            awaiting: (0..k)
+                .map(|_| Vec::with_capacity(config.n_step() + 1))
+                .collect(),
             batch: ObservationBatch::for_config(config),
             outputs: Vec::new(),
             version: 0,
@@ -291,7 +311,9 @@ impl Actor {
 
     /// Applies a weights message; refused ones are counted and the old weights kept.
     fn apply_weights(&mut self, header: &WeightsHeader, values: &[f32]) -> bool {
-        if let Err(e) = weights::verify(header, values, self.layout_id).and_then(|()| self.network.load(values)) {
+        if let Err(e) =
+            weights::verify(header, values, self.layout_id).and_then(|()| self.network.load(values))
+        {
             self.report.weights_rejected += 1;
             tracing::warn!("refused weights version {}: {e}", header.version);
             return false;
@@ -308,7 +330,10 @@ impl Actor {
     }
 
     /// Takes the newest weights waiting on `subscriber`, if any. Returns the round it closes.
-    fn poll_weights(&mut self, subscriber: &Subscriber<Ipc, [f32], WeightsHeader>) -> Result<Option<u64>> {
+    fn poll_weights(
+        &mut self,
+        subscriber: &Subscriber<Ipc, [f32], WeightsHeader>,
+    ) -> Result<Option<u64>> {
         let mut newest = None;
         while let Some(sample) = subscriber.receive().context("receiving weights")? {
             newest = Some(sample);
@@ -323,12 +348,17 @@ impl Actor {
     }
 
     /// One step of every environment (see the module docs).
-    fn vector_step(&mut self, sender: &mut TransitionSender, episodes: &Publisher<Ipc, EpisodeStats, ()>) -> Result<()> {
+    fn vector_step(
+        &mut self,
+        sender: &mut TransitionSender,
+        episodes: &Publisher<Ipc, EpisodeStats, ()>,
+    ) -> Result<()> {
         self.batch.clear();
         for env in &self.envs {
             self.batch.push(env.observation());
         }
-        self.network.forward(&self.batch, &self.device, &mut self.outputs);
+        self.network
+            .forward(&self.batch, &self.device, &mut self.outputs);
         let width = self.outputs.len() / self.envs.len();
         let epsilon = self.epsilon();
         let sigma = self.noise_sigma();
@@ -360,14 +390,24 @@ impl Actor {
                         noise[d] += -theta * noise[d] + sigma * rng.normal();
                         *a = (f64::from(row[d]) + noise[d]).clamp(-1.0, 1.0) as f32;
                     }
-                    (Command::from_normalized(&action, &limits), NO_ACTION_INDEX, 0.0)
+                    (
+                        Command::from_normalized(&action, &limits),
+                        NO_ACTION_INDEX,
+                        0.0,
+                    )
                 }
             };
 
             let obs = *self.envs[i].observation();
             let result = self.envs[i].step(command);
             self.report.env_steps += 1;
-            let ending = result.outcome.map(|_| if result.terminal() { Ending::Terminal } else { Ending::Truncated });
+            let ending = result.outcome.map(|_| {
+                if result.terminal() {
+                    Ending::Terminal
+                } else {
+                    Ending::Truncated
+                }
+            });
             let step = Step {
                 obs,
                 action: command.normalized(&limits),
@@ -419,7 +459,7 @@ impl Actor {
                     exploration: self.exploration() as f32,
                     round: self.round as u32,
                 };
-                episodes.send_copy(stats).context("publishing an episode")?;
+                services::send_retrying(episodes, &stats).context("publishing an episode")?;
                 self.episode[i] += 1;
                 self.start_episode(i);
             }
@@ -433,12 +473,22 @@ impl Actor {
         let name = format!("actor-{}", self.identity.actor_id);
         let node = ns.node(&name)?;
         let _janitor = Janitor::spawn(ns, &format!("{name}-janitor"), Duration::from_millis(50));
-        let transitions = services::open_transitions(&node, ns, &self.config)?;
-        let publisher = services::transitions_publisher(&transitions, ns)?;
+        let transitions =
+            services::open_transitions(&node, ns, &self.config, self.identity.actor_id)?;
+        let stopping = Arc::new(AtomicBool::new(false));
+        let timeout = Duration::from_secs_f64(self.config.services.send_timeout);
+        let publisher =
+            services::transitions_publisher(&transitions, ns, stopping.clone(), timeout)?;
         let weights_service = services::open_weights(&node, ns, &self.config)?;
-        let weights_sub = weights_service.subscriber_builder().create().context("subscribing to weights")?;
+        let weights_sub = weights_service
+            .subscriber_builder()
+            .create()
+            .context("subscribing to weights")?;
         let episodes_service = services::open_episodes(&node, ns, &self.config)?;
-        let episodes = episodes_service.publisher_builder().create().context("publishing episodes")?;
+        let episodes = episodes_service
+            .publisher_builder()
+            .create()
+            .context("publishing episodes")?;
         let mut staging: Box<TransitionBatch> = Box::new(TransitionBatch {
             layout_version: LAYOUT_VERSION,
             actor_id: self.identity.actor_id,
@@ -468,12 +518,18 @@ impl Actor {
         // the current one to a late or restarted actor).
         tracing::info!("waiting for weights");
         while self.version == 0 {
-            if node.wait(Duration::from_millis(20)).is_err() {
+            if services::stop_requested(&node, &stopping) {
                 return self.finish(&mut sender);
             }
+            std::thread::sleep(Duration::from_millis(20));
             self.poll_weights(&weights_sub)?;
         }
-        tracing::info!(version = self.version, epsilon = self.epsilon(), envs = self.envs.len(), "acting");
+        tracing::info!(
+            version = self.version,
+            epsilon = self.epsilon(),
+            envs = self.envs.len(),
+            "acting"
+        );
 
         let started = Instant::now();
         let mut last_log = Instant::now();
@@ -482,6 +538,9 @@ impl Actor {
         let lockstep = self.config.lockstep.clone();
         let mut vector_steps: u64 = 0;
         'outer: loop {
+            if services::stop_requested(&node, &stopping) {
+                break;
+            }
             if lockstep.enabled {
                 self.round += 1;
                 for _ in 0..lockstep.steps_per_round.div_ceil(k) {
@@ -494,9 +553,10 @@ impl Actor {
                 }
                 // Wait for the weights that close this round.
                 loop {
-                    if node.wait(Duration::from_millis(1)).is_err() {
+                    if services::stop_requested(&node, &stopping) {
                         break 'outer;
                     }
+                    std::thread::sleep(Duration::from_millis(1));
                     sender.drain()?;
                     if let Some(round) = self.poll_weights(&weights_sub)?
                         && round >= self.round
@@ -505,9 +565,6 @@ impl Actor {
                     }
                 }
             } else {
-                if node.wait(Duration::ZERO).is_err() {
-                    break;
-                }
                 if vector_steps % poll_every == 0 {
                     self.poll_weights(&weights_sub)?;
                 }
@@ -530,7 +587,8 @@ impl Actor {
                 );
             }
         }
-        self.report.steps_per_second = self.report.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        self.report.steps_per_second =
+            self.report.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
         self.finish(&mut sender)
     }
 
@@ -556,7 +614,11 @@ impl Actor {
         self.report.batches_sent = sender.sequence;
         self.report.transitions_dropped = sender.report_dropped + unsent;
         self.report.send_wait = sender.send_wait.as_secs_f64();
-        self.report.mean_weights_lag = if self.lag_count > 0 { self.lag_sum / self.lag_count as f64 } else { 0.0 };
+        self.report.mean_weights_lag = if self.lag_count > 0 {
+            self.lag_sum / self.lag_count as f64
+        } else {
+            0.0
+        };
         let name = format!("actor-{}", self.identity.actor_id);
         self.run_dir
             .write_report(&name, &self.report)
@@ -575,7 +637,11 @@ impl Actor {
 /// Checks the actor's arguments against the configuration.
 pub fn check_identity(config: &Config, identity: &ActorIdentity) -> Result<()> {
     if identity.actors == 0 || identity.actor_id >= identity.actors {
-        bail!("actor id {} is not below the actor count {}", identity.actor_id, identity.actors);
+        bail!(
+            "actor id {} is not below the actor count {}",
+            identity.actor_id,
+            identity.actors
+        );
     }
     if identity.actors as usize > config.services.max_actors {
         bail!(

@@ -33,42 +33,73 @@ pub struct SimBench {
     pub micros_per_scan: f64,
 }
 
-/// Steps `env` (and an n-step buffer) `steps` times; returns the transitions emitted (so the
-/// work cannot be optimised away).
-pub fn step_loop(config: &Config, env: &mut Env, steps: u64) -> u64 {
-    let grid = ActionGrid::new(&config.robot);
-    let mut nstep = NStepBuffer::new(config.n_step(), config.gamma());
-    let mut emitted = 0u64;
-    let mut episode = 0;
-    env.reset(episode);
-    for k in 0..steps {
-        let index = (k as usize / 7) % grid.len();
-        let command = grid.command(index);
-        let obs = *env.observation();
-        let result = env.step(command);
-        let ending = result.outcome.map(|_| if result.terminal() { Ending::Terminal } else { Ending::Truncated });
-        let step = Step {
-            obs,
-            action: command.normalized(&config.robot),
-            action_index: index as u32,
-            reward: result.reward,
-            q_taken: 0.0,
-        };
-        nstep.push(step, env.observation(), ending, |t: Transition, _| emitted += u64::from(t.steps));
-        if result.outcome.is_some() {
-            episode += 1;
-            env.reset(episode);
+/// What an actor does per step besides the network: a fixed cycle of grid commands, the env
+/// step, and the n-step assembly.
+pub struct SimLoop {
+    grid: ActionGrid,
+    nstep: NStepBuffer,
+    limits: throng_shared::config::RobotConfig,
+    step: u64,
+    episode: u64,
+}
+
+impl SimLoop {
+    /// A loop for `config`; resets `env` to its first episode.
+    pub fn new(config: &Config, env: &mut Env) -> Self {
+        env.reset(0);
+        Self {
+            grid: ActionGrid::new(&config.robot),
+            nstep: NStepBuffer::new(config.n_step(), config.gamma()),
+            limits: config.robot.clone(),
+            step: 0,
+            episode: 0,
         }
     }
-    emitted
+
+    /// Takes `steps` env steps (resetting finished episodes); returns the reward steps summed
+    /// into emitted transitions (so the work cannot be optimised away).
+    pub fn run(&mut self, env: &mut Env, steps: u64) -> u64 {
+        let mut emitted = 0u64;
+        for _ in 0..steps {
+            let index = (self.step as usize / 7) % self.grid.len();
+            self.step += 1;
+            let command = self.grid.command(index);
+            let obs = *env.observation();
+            let result = env.step(command);
+            let ending = result.outcome.map(|_| {
+                if result.terminal() {
+                    Ending::Terminal
+                } else {
+                    Ending::Truncated
+                }
+            });
+            let step = Step {
+                obs,
+                action: command.normalized(&self.limits),
+                action_index: index as u32,
+                reward: result.reward,
+                q_taken: 0.0,
+            };
+            self.nstep
+                .push(step, env.observation(), ending, |t: Transition, _| {
+                    emitted += u64::from(t.steps)
+                });
+            if result.outcome.is_some() {
+                self.episode += 1;
+                env.reset(self.episode);
+            }
+        }
+        emitted
+    }
 }
 
 /// Measures `steps` env steps of `config`'s scenario and `scans` scans.
 pub fn run(config: &Config, steps: u64, scans: u64) -> SimBench {
     let mut env = Env::new(config);
-    step_loop(config, &mut env, steps / 10); // warm up
+    let mut sim = SimLoop::new(config, &mut env);
+    sim.run(&mut env, steps / 10); // warm up
     let start = Instant::now();
-    std::hint::black_box(step_loop(config, &mut env, steps));
+    std::hint::black_box(sim.run(&mut env, steps));
     let step_time = start.elapsed().as_secs_f64();
 
     let (laser, map, discs) = scan_scene(config);
@@ -78,7 +109,15 @@ pub fn run(config: &Config, steps: u64, scans: u64) -> SimBench {
     let start = Instant::now();
     for k in 0..scans {
         let heading = (k % 360) as f64 * 0.0174;
-        laser.scan(Vec2::new(10.0, 0.2), heading, &discs, &map, &mut near, &mut rng, &mut ranges);
+        laser.scan(
+            Vec2::new(10.0, 0.2),
+            heading,
+            &discs,
+            &map,
+            &mut near,
+            &mut rng,
+            &mut ranges,
+        );
         std::hint::black_box(&ranges);
     }
     let scan_time = start.elapsed().as_secs_f64();

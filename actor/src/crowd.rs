@@ -133,7 +133,11 @@ impl Crowd {
             let vel = self.velocity[a];
             let to_goal = self.goal[a] - pos;
             let dist = to_goal.norm();
-            let e = if dist > 1e-9 { to_goal / dist } else { Vec2::zeros() };
+            let e = if dist > 1e-9 {
+                to_goal / dist
+            } else {
+                Vec2::zeros()
+            };
             let mut f = (e * self.desired_speed[a] - vel) / p.tau;
 
             for b in 0..n {
@@ -249,7 +253,10 @@ mod tests {
         }
         let expected = 1.34 * (1.0 - (-1.0f64).exp());
         let speed = crowd.velocity[0].norm();
-        assert!((speed - expected).abs() / expected < 0.05, "{speed} vs {expected}");
+        assert!(
+            (speed - expected).abs() / expected < 0.05,
+            "{speed} vs {expected}"
+        );
         for _ in 0..10 * steps {
             crowd.step(dt, None, &map);
         }
@@ -295,7 +302,10 @@ mod tests {
             min_gap = min_gap.min(gap);
         }
         assert!(min_gap > 0.0, "contact: min gap {min_gap}");
-        assert!(crowd.position[0].x > robot.position.x + 2.0, "did not overtake");
+        assert!(
+            crowd.position[0].x > robot.position.x + 2.0,
+            "did not overtake"
+        );
     }
 
     #[test]

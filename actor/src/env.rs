@@ -130,7 +130,9 @@ impl Env {
     pub fn reset(&mut self, seed: u64) -> &Observation {
         self.seed = seed;
         self.rng = Rng::new(seed);
-        let layout = self.scenario.spawn(&mut self.rng, self.pedestrians, &mut self.crowd);
+        let layout = self
+            .scenario
+            .spawn(&mut self.rng, self.pedestrians, &mut self.crowd);
         self.robot.place(layout.start, layout.heading);
         self.goal = layout.goal;
         self.distance = (self.goal - self.robot.position).norm();
@@ -156,7 +158,10 @@ impl Env {
 
     /// Advances one control step under `command`. Must not be called after the episode ended.
     pub fn step(&mut self, command: Command) -> StepResult {
-        debug_assert!(self.summary.outcome.is_none(), "step after the episode ended");
+        debug_assert!(
+            self.summary.outcome.is_none(),
+            "step after the episode ended"
+        );
         let dt = self.episode.step_time / f64::from(self.substeps);
         let before = self.robot.position;
         let mut outcome = None;
@@ -278,7 +283,11 @@ impl Env {
             let d = q - p;
             let dist = d.norm();
             (dist < contact).then(|| {
-                let toward = if dist > 1e-12 { velocity.dot(&(d / dist)) } else { 0.0 };
+                let toward = if dist > 1e-12 {
+                    velocity.dot(&(d / dist))
+                } else {
+                    0.0
+                };
                 if toward > STRUCK_SPEED {
                     Outcome::PersonCollision
                 } else {
@@ -301,8 +310,12 @@ impl Env {
     fn scan_into_newest_frame(&mut self) {
         self.discs.clear();
         let radius = self.crowd.radius();
-        self.discs
-            .extend(self.crowd.position.iter().map(|&center| Disc { center, radius }));
+        self.discs.extend(
+            self.crowd
+                .position
+                .iter()
+                .map(|&center| Disc { center, radius }),
+        );
         self.laser.scan(
             self.robot.position,
             self.robot.heading,
@@ -351,7 +364,12 @@ impl Env {
 mod tests {
     use super::*;
 
-    fn run(env: &mut Env, seed: u64, command: Command, steps: usize) -> Vec<(Observation, StepResult)> {
+    fn run(
+        env: &mut Env,
+        seed: u64,
+        command: Command,
+        steps: usize,
+    ) -> Vec<(Observation, StepResult)> {
         env.reset(seed);
         let mut trace = Vec::new();
         for _ in 0..steps {
@@ -368,7 +386,11 @@ mod tests {
     fn the_same_seed_gives_the_same_episode_and_another_seed_another() {
         let config = Config::default();
         let mut env = Env::new(&config);
-        let forward = Command { vx: 0.8, vy: 0.1, omega: 0.0 };
+        let forward = Command {
+            vx: 0.8,
+            vy: 0.1,
+            omega: 0.0,
+        };
         let a = run(&mut env, 5, forward, 200);
         let b = run(&mut env, 5, forward, 200);
         let c = run(&mut env, 6, forward, 200);
@@ -385,7 +407,11 @@ mod tests {
         for _ in 0..1000 {
             let to_goal = rotate(env.goal() - env.robot().position, -env.robot().heading);
             let v = to_goal.normalize() * config.robot.max_speed.min(to_goal.norm() / 0.1);
-            let result = env.step(Command { vx: v.x, vy: v.y, omega: 0.0 });
+            let result = env.step(Command {
+                vx: v.x,
+                vy: v.y,
+                omega: 0.0,
+            });
             if result.outcome.is_some() {
                 last = Some(result);
                 break;
@@ -399,14 +425,22 @@ mod tests {
         let expected = config.reward.arrival
             + config.reward.progress * (s.path_length - config.episode.goal_tolerance)
             + config.reward.time_penalty * f64::from(s.steps);
-        assert!((s.total_reward - expected).abs() < 0.3, "{} vs {expected}", s.total_reward);
+        assert!(
+            (s.total_reward - expected).abs() < 0.3,
+            "{} vs {expected}",
+            s.total_reward
+        );
     }
 
     #[test]
     fn driving_into_the_wall_ends_in_a_wall_collision() {
         let config = Config::from_toml("[scenario]\npedestrians = 0\n", "t").unwrap();
         let mut env = Env::new(&config);
-        let left = Command { vx: 0.0, vy: 1.2, omega: 0.0 };
+        let left = Command {
+            vx: 0.0,
+            vy: 1.2,
+            omega: 0.0,
+        };
         let trace = run(&mut env, 2, left, 100);
         let (_, last) = trace.last().unwrap();
         assert_eq!(last.outcome, Some(Outcome::WallCollision));
@@ -424,7 +458,10 @@ mod tests {
             outcomes.insert(trace.last().unwrap().1.outcome.unwrap());
         }
         // A robot that never moves is never at fault.
-        assert!(!outcomes.contains(&Outcome::PersonCollision), "{outcomes:?}");
+        assert!(
+            !outcomes.contains(&Outcome::PersonCollision),
+            "{outcomes:?}"
+        );
         assert!(!outcomes.contains(&Outcome::WallCollision), "{outcomes:?}");
         assert!(!outcomes.contains(&Outcome::Success), "{outcomes:?}");
     }
@@ -455,7 +492,11 @@ mod tests {
         let first = *env.reset(4);
         assert!(first.scans.iter().all(|f| *f == first.scans[0]));
         assert!(first.scan_ids.iter().all(|&id| id == first.scan_ids[0]));
-        env.step(Command { vx: 1.0, vy: 0.0, omega: 0.0 });
+        env.step(Command {
+            vx: 1.0,
+            vy: 0.0,
+            omega: 0.0,
+        });
         let second = *env.observation();
         assert_eq!(second.scans[0], first.scans[2]);
         assert_eq!(second.scans[1], first.scans[2]);

@@ -141,11 +141,22 @@ pub fn evaluate(
 }
 
 /// Summarises `results`.
-pub fn summarize(results: &[EpisodeResult], policy: &str, config: &Config, seed: u64) -> EvalSummary {
+pub fn summarize(
+    results: &[EpisodeResult],
+    policy: &str,
+    config: &Config,
+    seed: u64,
+) -> EvalSummary {
     let n = results.len().max(1) as f64;
-    let rate = |f: &dyn Fn(Outcome) -> bool| results.iter().filter(|r| f(r.outcome)).count() as f64 / n;
-    let mean = |values: Vec<f64>| (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64);
-    let successes: Vec<&EpisodeResult> = results.iter().filter(|r| r.outcome == Outcome::Success).collect();
+    let rate =
+        |f: &dyn Fn(Outcome) -> bool| results.iter().filter(|r| f(r.outcome)).count() as f64 / n;
+    let mean = |values: Vec<f64>| {
+        (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+    };
+    let successes: Vec<&EpisodeResult> = results
+        .iter()
+        .filter(|r| r.outcome == Outcome::Success)
+        .collect();
     let steps: u64 = results.iter().map(|r| u64::from(r.steps)).sum();
     EvalSummary {
         policy: policy.to_string(),
@@ -161,8 +172,18 @@ pub fn summarize(results: &[EpisodeResult], policy: &str, config: &Config, seed:
         timeout_rate: rate(&|o| o == Outcome::Timeout),
         mean_time_to_goal: mean(successes.iter().map(|r| r.duration).collect()),
         mean_return: results.iter().map(|r| r.total_reward).sum::<f64>() / n,
-        discomfort_frequency: results.iter().map(|r| f64::from(r.discomfort_steps)).sum::<f64>() / steps.max(1) as f64,
-        mean_min_gap: mean(results.iter().map(|r| r.min_gap).filter(|g| g.is_finite()).collect()),
+        discomfort_frequency: results
+            .iter()
+            .map(|r| f64::from(r.discomfort_steps))
+            .sum::<f64>()
+            / steps.max(1) as f64,
+        mean_min_gap: mean(
+            results
+                .iter()
+                .map(|r| r.min_gap)
+                .filter(|g| g.is_finite())
+                .collect(),
+        ),
         mean_path_length: mean(successes.iter().map(|r| r.path_length).collect()),
     }
 }
@@ -170,7 +191,8 @@ pub fn summarize(results: &[EpisodeResult], policy: &str, config: &Config, seed:
 impl EvalSummary {
     /// The table as text.
     pub fn table(&self) -> String {
-        let opt = |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |v| format!("{v:.2} {unit}"));
+        let opt =
+            |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |v| format!("{v:.2} {unit}"));
         let pct = |v: f64| format!("{:.1}%", 100.0 * v);
         let rows = [
             ("success rate", pct(self.success_rate)),
@@ -205,12 +227,30 @@ mod tests {
     fn the_same_seed_gives_the_same_table_whatever_the_threads() {
         let config = Config::from_toml("[scenario]\npedestrians = 4\n", "t").unwrap();
         let make = || Policy::SocialForce(SocialForceRobot::new(&config));
-        let one = summarize(&evaluate(&config, &make, 12, 5, 1, &|| {}), "sfm", &config, 5);
-        let two = summarize(&evaluate(&config, &make, 12, 5, 2, &|| {}), "sfm", &config, 5);
+        let one = summarize(
+            &evaluate(&config, &make, 12, 5, 1, &|| {}),
+            "sfm",
+            &config,
+            5,
+        );
+        let two = summarize(
+            &evaluate(&config, &make, 12, 5, 2, &|| {}),
+            "sfm",
+            &config,
+            5,
+        );
         assert_eq!(one, two);
-        let other = summarize(&evaluate(&config, &make, 12, 6, 2, &|| {}), "sfm", &config, 6);
+        let other = summarize(
+            &evaluate(&config, &make, 12, 6, 2, &|| {}),
+            "sfm",
+            &config,
+            6,
+        );
         assert_ne!(one.mean_return, other.mean_return);
         let text = one.table();
-        assert!(text.contains("success rate") && text.contains("struck from behind"), "{text}");
+        assert!(
+            text.contains("success rate") && text.contains("struck from behind"),
+            "{text}"
+        );
     }
 }

@@ -12,7 +12,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 
 use crate::env::Env;
-use crate::eval::{episode_seed, summarize, EpisodeResult};
+use crate::eval::{EpisodeResult, episode_seed, summarize};
 use crate::policy::{LearnedNetwork, LearnedPolicy};
 use throng_shared::config::Config;
 use throng_shared::network::device;
@@ -22,7 +22,12 @@ use throng_shared::wire::{EvaluationResult, WeightsHeader};
 
 /// Runs one greedy episode, returning its result and, for a Q-network, the summed
 /// |Q(s_t, a_t) − G_t| and the number of steps it was summed over.
-pub fn greedy_episode(env: &mut Env, policy: &mut LearnedPolicy, seed: u64, gamma: f64) -> (EpisodeResult, Option<(f64, u32)>) {
+pub fn greedy_episode(
+    env: &mut Env,
+    policy: &mut LearnedPolicy,
+    seed: u64,
+    gamma: f64,
+) -> (EpisodeResult, Option<(f64, u32)>) {
     env.reset(seed);
     let mut values = Vec::new();
     let mut rewards = Vec::new();
@@ -60,13 +65,23 @@ pub fn greedy_episode(env: &mut Env, policy: &mut LearnedPolicy, seed: u64, gamm
 
 /// Evaluates the weights in `values` on `config.learner.eval_episodes` episodes of
 /// `pedestrians` people.
-pub fn evaluate_weights(config: &Config, policy: &mut LearnedPolicy, header: &WeightsHeader, pedestrians: usize) -> EvaluationResult {
+pub fn evaluate_weights(
+    config: &Config,
+    policy: &mut LearnedPolicy,
+    header: &WeightsHeader,
+    pedestrians: usize,
+) -> EvaluationResult {
     let mut env = Env::new(config);
     env.set_pedestrians(pedestrians);
     let mut results = Vec::new();
     let (mut gap, mut gap_steps) = (0.0, 0u64);
     for i in 0..config.learner.eval_episodes {
-        let (result, q_gap) = greedy_episode(&mut env, policy, episode_seed(config.learner.eval_seed, i), config.gamma());
+        let (result, q_gap) = greedy_episode(
+            &mut env,
+            policy,
+            episode_seed(config.learner.eval_seed, i),
+            config.gamma(),
+        );
         results.push(result);
         if let Some((g, n)) = q_gap {
             gap += g;
@@ -85,7 +100,11 @@ pub fn evaluate_weights(config: &Config, policy: &mut LearnedPolicy, header: &We
         timeout_rate: summary.timeout_rate as f32,
         mean_return: summary.mean_return as f32,
         discomfort: summary.discomfort_frequency as f32,
-        q_return_gap: if gap_steps > 0 { (gap / gap_steps as f64) as f32 } else { -1.0 },
+        q_return_gap: if gap_steps > 0 {
+            (gap / gap_steps as f64) as f32
+        } else {
+            -1.0
+        },
         mean_time_to_goal: summary.mean_time_to_goal.unwrap_or(0.0) as f32,
     }
 }
@@ -116,7 +135,9 @@ pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
         if header.learner_step < next_eval {
             continue;
         }
-        if let Err(e) = weights::verify(&header, sample.payload(), layout).and_then(|()| policy.network_mut().load(sample.payload())) {
+        if let Err(e) = weights::verify(&header, sample.payload(), layout)
+            .and_then(|()| policy.network_mut().load(sample.payload()))
+        {
             tracing::warn!("refused weights version {}: {e}", header.version);
             continue;
         }
@@ -130,7 +151,9 @@ pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
             collisions = result.person_collision_rate,
             "greedy evaluation"
         );
-        publisher.send_copy(result).context("publishing an evaluation")?;
+        publisher
+            .send_copy(result)
+            .context("publishing an evaluation")?;
     }
     Ok(())
 }

@@ -223,11 +223,15 @@ mod tests {
         (0..laser.beams())
             .map(|i| {
                 let angle = laser.beam_angle(i, heading);
-                let ray = Ray::new(Point2::new(pos.x, pos.y), Vector2::new(angle.cos(), angle.sin()));
+                let ray = Ray::new(
+                    Point2::new(pos.x, pos.y),
+                    Vector2::new(angle.cos(), angle.sin()),
+                );
                 let max = laser.max_range();
                 let mut best = max;
                 for s in map.segments() {
-                    let shape = ParrySegment::new(Point2::new(s.a.x, s.a.y), Point2::new(s.b.x, s.b.y));
+                    let shape =
+                        ParrySegment::new(Point2::new(s.a.x, s.a.y), Point2::new(s.b.x, s.b.y));
                     if let Some(t) = shape.cast_local_ray(&ray, max, true) {
                         best = best.min(t);
                     }
@@ -270,16 +274,26 @@ mod tests {
             let map = StaticMap::new(segments);
             let pos = Vec2::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
             let discs: Vec<Disc> = (0..20)
-                .map(|_| loop {
-                    let c = Vec2::new(rng.range(-11.0, 11.0), rng.range(-11.0, 11.0));
-                    let radius = rng.range(0.1, 0.6);
-                    if (c - pos).norm() > radius + 0.05 {
-                        break Disc { center: c, radius };
+                .map(|_| {
+                    loop {
+                        let c = Vec2::new(rng.range(-11.0, 11.0), rng.range(-11.0, 11.0));
+                        let radius = rng.range(0.1, 0.6);
+                        if (c - pos).norm() > radius + 0.05 {
+                            break Disc { center: c, radius };
+                        }
                     }
                 })
                 .collect();
             let heading = rng.range(-PI, PI);
-            laser.scan(pos, heading, &discs, &map, &mut near, &mut Rng::new(0), &mut ranges);
+            laser.scan(
+                pos,
+                heading,
+                &discs,
+                &map,
+                &mut near,
+                &mut Rng::new(0),
+                &mut ranges,
+            );
             let expected = oracle(&laser, pos, heading, &discs, &map);
             for (i, (&got, want)) in ranges.iter().zip(&expected).enumerate() {
                 assert!(
@@ -295,7 +309,15 @@ mod tests {
         let laser = laser(360.0);
         let map = hallway_map();
         let mut ranges = vec![0f32; 360];
-        laser.scan(Vec2::new(10.0, 0.0), 0.0, &[], &map, &mut Vec::new(), &mut Rng::new(0), &mut ranges);
+        laser.scan(
+            Vec2::new(10.0, 0.0),
+            0.0,
+            &[],
+            &map,
+            &mut Vec::new(),
+            &mut Rng::new(0),
+            &mut ranges,
+        );
         // Beam 270 points at −180° + 270.5° = 90.5°: nearly straight at the left wall, 2 m away.
         let expected = 2.0 / (90.5f64.to_radians() - std::f64::consts::FRAC_PI_2).cos();
         assert!((f64::from(ranges[270]) - expected).abs() < 1e-5);
@@ -311,7 +333,15 @@ mod tests {
         let laser = Laser::new(&config);
         let mut ranges = vec![0f32; 360];
         let mut rng = Rng::new(1);
-        laser.scan(Vec2::new(10.0, 0.0), 0.0, &[], &hallway_map(), &mut Vec::new(), &mut rng, &mut ranges);
+        laser.scan(
+            Vec2::new(10.0, 0.0),
+            0.0,
+            &[],
+            &hallway_map(),
+            &mut Vec::new(),
+            &mut rng,
+            &mut ranges,
+        );
         assert!(ranges.iter().all(|&r| (0.0..=10.0).contains(&r)));
         assert!(ranges.iter().filter(|&&r| r == 10.0).count() > 10);
     }

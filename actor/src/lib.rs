@@ -23,6 +23,7 @@ pub mod render;
 pub mod reward;
 pub mod robot;
 pub mod scenario;
+pub mod tune;
 
 pub use actor_loop::{Actor, ActorIdentity, ActorReport};
 pub use crowd::Crowd;

@@ -8,7 +8,7 @@ use throng_actor::actor_loop::check_identity;
 use throng_actor::eval::{evaluate, summarize};
 use throng_actor::policy::{Policy, SocialForceRobot, load_learned};
 use throng_actor::robot::ActionGrid;
-use throng_actor::{Actor, ActorIdentity, Env, bench, evaluator, render};
+use throng_actor::{Actor, ActorIdentity, Env, bench, evaluator, render, tune};
 use throng_shared::config::ScenarioKind;
 use throng_shared::network::device;
 use throng_shared::run::RunDir;
@@ -16,7 +16,11 @@ use throng_shared::seed::Rng;
 use throng_shared::{Config, RunNamespace};
 
 #[derive(Parser)]
-#[command(name = "actor", version, about = "throng's actor: simulate the crowd, act, explore, evaluate")]
+#[command(
+    name = "actor",
+    version,
+    about = "throng's actor: simulate the crowd, act, explore, evaluate"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -58,7 +62,9 @@ impl ScenarioArgs {
                 "hallway" => ScenarioKind::Hallway,
                 "circle_crossing" => ScenarioKind::CircleCrossing,
                 "custom" => ScenarioKind::Custom,
-                other => bail!("unknown scenario `{other}`: expected hallway, circle_crossing or custom"),
+                other => {
+                    bail!("unknown scenario `{other}`: expected hallway, circle_crossing or custom")
+                }
             };
             // CrowdNav's circle crossing has 5 people unless asked otherwise.
             if config.scenario.name == ScenarioKind::CircleCrossing && self.pedestrians.is_none() {
@@ -155,6 +161,28 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Grid-search the Social Force baseline's person strength A and range B.
+    TuneSfm {
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Strengths A to try.
+        #[arg(long, value_delimiter = ',', default_value = "2.1,5,10,20")]
+        strengths: Vec<f64>,
+        /// Ranges B (m) to try.
+        #[arg(long, value_delimiter = ',', default_value = "0.3,0.6,1.0,1.5")]
+        ranges: Vec<f64>,
+        /// Crowd sizes to tune over.
+        #[arg(long, value_delimiter = ',', default_value = "5,10")]
+        crowds: Vec<usize>,
+        /// Episodes per grid point and crowd size.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Tuning seed: keep it apart from the evaluation seeds (eval's default is 1000).
+        #[arg(long, default_value_t = 500)]
+        seed: u64,
+    },
     /// Run the greedy evaluator of a training run until SIGINT/SIGTERM.
     Evaluate {
         #[command(flatten)]
@@ -179,7 +207,9 @@ fn make_policy(spec: &str, config: &Config) -> Result<Box<dyn Fn() -> Policy + S
     match spec {
         "sfm" => {
             let config = config.clone();
-            Ok(Box::new(move || Policy::SocialForce(SocialForceRobot::new(&config))))
+            Ok(Box::new(move || {
+                Policy::SocialForce(SocialForceRobot::new(&config))
+            }))
         }
         "random" => {
             let grid = ActionGrid::new(&config.robot);
@@ -193,7 +223,9 @@ fn make_policy(spec: &str, config: &Config) -> Result<Box<dyn Fn() -> Policy + S
             Ok(Box::new(move || {
                 let learned = load_learned(&path, &config, device(config.learner.backend));
                 // Loaded successfully a moment ago; the file is read-only to us.
-                Policy::Learned(Box::new(learned.unwrap_or_else(|e| panic!("policy reload failed: {e}"))))
+                Policy::Learned(Box::new(
+                    learned.unwrap_or_else(|e| panic!("policy reload failed: {e}")),
+                ))
             }))
         }
     }
@@ -237,7 +269,8 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let config = scenario.apply(&config.load()?)?;
             let make = make_policy(&policy, &config)?;
-            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let threads = threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let bar = indicatif::ProgressBar::new(episodes as u64);
             bar.set_style(
                 indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} episodes {elapsed}")
@@ -264,13 +297,21 @@ fn run(cli: Cli) -> Result<()> {
             let mut policy_now = make_policy(&policy, &config)?();
             let mut env = Env::new(&config);
             let trace = render::record(&mut env, &mut policy_now, seed);
-            let what = format!("{policy} | {:?} | {} people | seed {seed}", config.scenario.name, config.scenario.pedestrians);
+            let what = format!(
+                "{policy} | {:?} | {} people | seed {seed}",
+                config.scenario.name, config.scenario.pedestrians
+            );
             match out.extension().and_then(|e| e.to_str()) {
                 Some("gif") => render::gif(&env, &trace, &what, &out, frame_steps)?,
                 Some("png") => render::png(&env, &trace, &what, &out)?,
                 _ => bail!("--out must end in .png or .gif"),
             }
-            println!("wrote {} ({:?} after {} steps)", out.display(), trace.outcome, trace.robot.len() - 1);
+            println!(
+                "wrote {} ({:?} after {} steps)",
+                out.display(),
+                trace.outcome,
+                trace.robot.len() - 1
+            );
         }
         Command::BenchSim {
             config,
@@ -299,6 +340,26 @@ fn run(cli: Cli) -> Result<()> {
                     config.laser.beams()
                 );
             }
+        }
+        Command::TuneSfm {
+            config,
+            scenario,
+            strengths,
+            ranges,
+            crowds,
+            episodes,
+            seed,
+        } => {
+            let config = scenario.apply(&config.load()?)?;
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let points = tune::grid(
+                &config, &strengths, &ranges, &crowds, episodes, seed, threads,
+            );
+            println!(
+                "Social Force baseline grid: {:?}, {episodes} episodes per point and crowd size, seed {seed}",
+                config.scenario.name
+            );
+            print!("{}", tune::table(&points, &crowds));
         }
         Command::Evaluate { config, run_id } => {
             let config = config.load()?;

@@ -65,13 +65,19 @@ impl NStepBuffer {
         match ending {
             None => {
                 if self.pending.len() == self.n {
-                    emit(self.front_transition(next_obs, None), self.pending[0].q_taken);
+                    emit(
+                        self.front_transition(next_obs, None),
+                        self.pending[0].q_taken,
+                    );
                     self.pending.pop_front();
                 }
             }
             Some(ending) => {
                 while !self.pending.is_empty() {
-                    emit(self.front_transition(next_obs, Some(ending)), self.pending[0].q_taken);
+                    emit(
+                        self.front_transition(next_obs, Some(ending)),
+                        self.pending[0].q_taken,
+                    );
                     self.pending.pop_front();
                 }
             }
@@ -136,7 +142,12 @@ mod tests {
         }
     }
 
-    fn collect(buffer: &mut NStepBuffer, tag: u16, reward: f64, ending: Option<Ending>) -> Vec<Transition> {
+    fn collect(
+        buffer: &mut NStepBuffer,
+        tag: u16,
+        reward: f64,
+        ending: Option<Ending>,
+    ) -> Vec<Transition> {
         let mut out = Vec::new();
         buffer.push(step(tag, reward), &obs(tag + 1), ending, |t, _| out.push(t));
         out

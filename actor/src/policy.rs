@@ -12,8 +12,8 @@ use crate::robot::{ActionGrid, Command};
 use burn::prelude::*;
 use throng_shared::config::{Algorithm, BaselineConfig, Config, RobotConfig};
 use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
-use throng_shared::weights;
 use throng_shared::seed::Rng;
+use throng_shared::weights;
 
 /// The Social Force robot.
 #[derive(Debug, Clone)]
@@ -45,7 +45,11 @@ impl SocialForceRobot {
         let distance = to_goal.norm();
         // Slow down into the waypoint instead of overshooting it.
         let speed = self.limits.max_speed.min(distance / self.step_time);
-        let desired = if distance > 1e-9 { to_goal * (speed / distance) } else { Vec2::zeros() };
+        let desired = if distance > 1e-9 {
+            to_goal * (speed / distance)
+        } else {
+            Vec2::zeros()
+        };
         let mut force = (desired - velocity) / p.tau;
 
         let crowd = env.crowd();
@@ -65,7 +69,8 @@ impl SocialForceRobot {
             let d = position - q;
             let dist = d.norm();
             if dist > 1e-9 && dist < reach {
-                force += d * (p.wall_strength * ((robot.radius() - dist) / p.wall_range).exp() / dist);
+                force +=
+                    d * (p.wall_strength * ((robot.radius() - dist) / p.wall_range).exp() / dist);
             }
         }
 
@@ -97,7 +102,9 @@ impl LearnedNetwork {
     pub fn new(config: &Config, device: &Device) -> Self {
         let spec = NetworkSpec::acting(config);
         match config.run.algorithm {
-            Algorithm::Dqn => LearnedNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot)),
+            Algorithm::Dqn => {
+                LearnedNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot))
+            }
             Algorithm::Ddpg => LearnedNetwork::Policy(PolicyNetwork::new(&spec, device)),
         }
     }
@@ -164,13 +171,16 @@ impl LearnedPolicy {
     pub fn act_with_value(&mut self, env: &Env) -> (Command, Option<f32>) {
         self.batch.clear();
         self.batch.push(env.observation());
-        self.network.forward(&self.batch, &self.device, &mut self.outputs);
+        self.network
+            .forward(&self.batch, &self.device, &mut self.outputs);
         match &self.network {
             LearnedNetwork::Q(_, grid) => {
                 let index = argmax(&self.outputs);
                 (grid.command(index), Some(self.outputs[index]))
             }
-            LearnedNetwork::Policy(_) => (Command::from_normalized(&self.outputs, &self.limits), None),
+            LearnedNetwork::Policy(_) => {
+                (Command::from_normalized(&self.outputs, &self.limits), None)
+            }
         }
     }
 }
@@ -231,10 +241,14 @@ pub enum PolicyError {
         source: weights::WeightsError,
     },
     /// Nothing to load at the path.
-    #[error("{0}: no policy file there (expected a .weights file, a checkpoint directory, or a run directory with checkpoints)")]
+    #[error(
+        "{0}: no policy file there (expected a .weights file, a checkpoint directory, or a run directory with checkpoints)"
+    )]
     NotFound(String),
     /// The policy was trained on other observations than the evaluation provides.
-    #[error("{path} was trained with laser {trained}, but the evaluation's is {wanted}: the observations would not match")]
+    #[error(
+        "{path} was trained with laser {trained}, but the evaluation's is {wanted}: the observations would not match"
+    )]
     Incompatible {
         /// The file.
         path: String,
@@ -267,7 +281,11 @@ pub fn find_policy_file(path: &std::path::Path) -> Option<std::path::PathBuf> {
 
 /// Loads the learned policy at `path` for evaluation under `config` (whose laser must match
 /// the one it was trained with).
-pub fn load_learned(path: &std::path::Path, config: &Config, device: Device) -> Result<LearnedPolicy, PolicyError> {
+pub fn load_learned(
+    path: &std::path::Path,
+    config: &Config,
+    device: Device,
+) -> Result<LearnedPolicy, PolicyError> {
     let shown = path.display().to_string();
     let file = find_policy_file(path).ok_or_else(|| PolicyError::NotFound(shown.clone()))?;
     let policy = weights::PolicyFile::read(&file)?;

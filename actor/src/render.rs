@@ -65,7 +65,13 @@ fn canvas_size(env: &Env) -> (u32, u32) {
 }
 
 /// Draws the picture of `trace` up to step `until` on `area`.
-fn draw<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, env: &Env, trace: &Trace, until: usize, title: &str) -> Result<()>
+fn draw<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    env: &Env,
+    trace: &Trace,
+    until: usize,
+    title: &str,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -90,7 +96,10 @@ where
 
     for s in env.scenario().map().segments() {
         chart
-            .draw_series(std::iter::once(PathElement::new(vec![(s.a.x, s.a.y), (s.b.x, s.b.y)], BLACK.stroke_width(3))))
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(s.a.x, s.a.y), (s.b.x, s.b.y)],
+                BLACK.stroke_width(3),
+            )))
             .map_err(err)?;
     }
     let steps = until.min(trace.robot.len() - 1);
@@ -105,40 +114,68 @@ where
         for k in 1..=steps {
             let (a, b) = (trace.pedestrians[k - 1][p], trace.pedestrians[k][p]);
             chart
-                .draw_series(std::iter::once(PathElement::new(vec![(a.x, a.y), (b.x, b.y)], shade((200, 90, 30), k as f64 / total).stroke_width(2))))
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(a.x, a.y), (b.x, b.y)],
+                    shade((200, 90, 30), k as f64 / total).stroke_width(2),
+                )))
                 .map_err(err)?;
         }
     }
     for k in 1..=steps {
         let (a, b) = (trace.robot[k - 1], trace.robot[k]);
         chart
-            .draw_series(std::iter::once(PathElement::new(vec![(a.x, a.y), (b.x, b.y)], shade((20, 60, 200), k as f64 / total).stroke_width(3))))
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(a.x, a.y), (b.x, b.y)],
+                shade((20, 60, 200), k as f64 / total).stroke_width(3),
+            )))
             .map_err(err)?;
     }
     // Bodies at a few time marks (every 3 s) and at the current step.
     let every = ((3.0 / trace.step_time).round() as usize).max(1);
     let px = |r: f64| (r * SCALE * 0.9).max(2.0) as i32;
-    let marks: Vec<usize> = (0..=steps).step_by(every).chain(std::iter::once(steps)).collect();
+    let marks: Vec<usize> = (0..=steps)
+        .step_by(every)
+        .chain(std::iter::once(steps))
+        .collect();
     for &k in &marks {
         let t = k as f64 / total;
         for q in &trace.pedestrians[k] {
             chart
-                .draw_series(std::iter::once(Circle::new((q.x, q.y), px(env.crowd().radius()), shade((200, 90, 30), t).stroke_width(1))))
+                .draw_series(std::iter::once(Circle::new(
+                    (q.x, q.y),
+                    px(env.crowd().radius()),
+                    shade((200, 90, 30), t).stroke_width(1),
+                )))
                 .map_err(err)?;
         }
         let r = trace.robot[k];
         chart
-            .draw_series(std::iter::once(Circle::new((r.x, r.y), px(env.robot().radius()), shade((20, 60, 200), t).filled())))
+            .draw_series(std::iter::once(Circle::new(
+                (r.x, r.y),
+                px(env.robot().radius()),
+                shade((20, 60, 200), t).filled(),
+            )))
             .map_err(err)?;
     }
     chart
-        .draw_series(std::iter::once(Cross::new((trace.goal.x, trace.goal.y), 8, GREEN.stroke_width(3))))
+        .draw_series(std::iter::once(Cross::new(
+            (trace.goal.x, trace.goal.y),
+            8,
+            GREEN.stroke_width(3),
+        )))
         .map_err(err)?;
-    let collided = matches!(trace.outcome, Outcome::PersonCollision | Outcome::StruckFromBehind | Outcome::WallCollision);
+    let collided = matches!(
+        trace.outcome,
+        Outcome::PersonCollision | Outcome::StruckFromBehind | Outcome::WallCollision
+    );
     if collided && steps == trace.robot.len() - 1 {
         let r = trace.robot[steps];
         chart
-            .draw_series(std::iter::once(Cross::new((r.x, r.y), 12, RED.stroke_width(4))))
+            .draw_series(std::iter::once(Cross::new(
+                (r.x, r.y),
+                12,
+                RED.stroke_width(4),
+            )))
             .map_err(err)?;
     }
     Ok(())
@@ -149,7 +186,11 @@ fn title(trace: &Trace, until: usize, what: &str) -> String {
     format!(
         "{what} | t = {:.1} s | {}",
         steps as f64 * trace.step_time,
-        if steps == trace.robot.len() - 1 { format!("{:?}", trace.outcome) } else { "…".into() }
+        if steps == trace.robot.len() - 1 {
+            format!("{:?}", trace.outcome)
+        } else {
+            "…".into()
+        }
     )
 }
 
@@ -157,8 +198,15 @@ fn title(trace: &Trace, until: usize, what: &str) -> String {
 pub fn png(env: &Env, trace: &Trace, what: &str, path: &Path) -> Result<()> {
     throng_shared::plot::register_font();
     let area = BitMapBackend::new(path, canvas_size(env)).into_drawing_area();
-    draw(&area, env, trace, usize::MAX, &title(trace, usize::MAX, what))?;
-    area.present().with_context(|| format!("writing {}", path.display()))?;
+    draw(
+        &area,
+        env,
+        trace,
+        usize::MAX,
+        &title(trace, usize::MAX, what),
+    )?;
+    area.present()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
@@ -174,7 +222,8 @@ pub fn gif(env: &Env, trace: &Trace, what: &str, path: &Path, frame_steps: usize
     let mut k = 0;
     loop {
         draw(&area, env, trace, k, &title(trace, k, what))?;
-        area.present().with_context(|| format!("writing {}", path.display()))?;
+        area.present()
+            .with_context(|| format!("writing {}", path.display()))?;
         if k >= last {
             break;
         }

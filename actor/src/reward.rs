@@ -69,10 +69,22 @@ mod tests {
     #[test]
     fn arrival_and_collisions_fire() {
         let c = config();
-        let with = |outcome| reward(&c, &StepEvents { outcome: Some(outcome), ..calm(0.0) });
+        let with = |outcome| {
+            reward(
+                &c,
+                &StepEvents {
+                    outcome: Some(outcome),
+                    ..calm(0.0)
+                },
+            )
+        };
         assert!((with(Outcome::Success) - (c.arrival + c.time_penalty)).abs() < 1e-12);
-        assert!((with(Outcome::PersonCollision) - (c.person_collision + c.time_penalty)).abs() < 1e-12);
-        assert!((with(Outcome::StruckFromBehind) - (c.person_collision + c.time_penalty)).abs() < 1e-12);
+        assert!(
+            (with(Outcome::PersonCollision) - (c.person_collision + c.time_penalty)).abs() < 1e-12
+        );
+        assert!(
+            (with(Outcome::StruckFromBehind) - (c.person_collision + c.time_penalty)).abs() < 1e-12
+        );
         assert!((with(Outcome::WallCollision) - (c.wall_collision + c.time_penalty)).abs() < 1e-12);
         assert!((with(Outcome::Timeout) - c.time_penalty).abs() < 1e-12);
     }
@@ -80,7 +92,15 @@ mod tests {
     #[test]
     fn discomfort_grows_as_the_gap_closes() {
         let c = config();
-        let at = |gap| reward(&c, &StepEvents { min_gap: gap, ..calm(0.0) }) - c.time_penalty;
+        let at = |gap| {
+            reward(
+                &c,
+                &StepEvents {
+                    min_gap: gap,
+                    ..calm(0.0)
+                },
+            ) - c.time_penalty
+        };
         assert_eq!(at(c.discomfort_distance + 0.01), 0.0);
         assert!((at(0.2) + (c.discomfort_distance - 0.2) * c.discomfort_weight).abs() < 1e-12);
         assert!(at(0.1) < at(0.3));

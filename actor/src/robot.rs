@@ -207,7 +207,11 @@ mod tests {
         assert!(reverse.clone().count() >= 1);
         assert!(reverse.clone().all(|c| c.vx.hypot(c.vy) <= 0.5));
         assert!(grid.commands().iter().all(|c| c.omega == 0.0));
-        assert!(grid.commands().iter().all(|c| c.vx.hypot(c.vy) <= max + 1e-9));
+        assert!(
+            grid.commands()
+                .iter()
+                .all(|c| c.vx.hypot(c.vy) <= max + 1e-9)
+        );
     }
 
     #[test]

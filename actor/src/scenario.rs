@@ -53,7 +53,12 @@ impl Scenario {
             segments.push(Segment::new(0.0, -w, 0.0, w));
             segments.push(Segment::new(l, -w, l, w));
             for &[x, y, h] in &s.hallway.pillars {
-                solids.push(vec![[x - h, y - h], [x + h, y - h], [x + h, y + h], [x - h, y + h]]);
+                solids.push(vec![
+                    [x - h, y - h],
+                    [x + h, y - h],
+                    [x + h, y + h],
+                    [x - h, y + h],
+                ]);
             }
         }
         for &[x0, y0, x1, y1] in &s.segments {
@@ -96,7 +101,8 @@ impl Scenario {
         match self.config.name {
             ScenarioKind::Hallway => {}
             ScenarioKind::CircleCrossing => {
-                let r = self.config.circle_crossing.radius + self.config.circle_crossing.jitter + 1.0;
+                let r =
+                    self.config.circle_crossing.radius + self.config.circle_crossing.jitter + 1.0;
                 include(Vec2::new(-r, -r));
                 include(Vec2::new(r, r));
             }
@@ -135,7 +141,10 @@ impl Scenario {
                 let lat = h.lateral_offset_max;
                 let start = Vec2::new(h.start_margin, rng.range(-lat, lat));
                 let along = rng.range(h.goal_distance_min, h.goal_distance_max);
-                (start, Vec2::new(h.start_margin + along, rng.range(-lat, lat)))
+                (
+                    start,
+                    Vec2::new(h.start_margin + along, rng.range(-lat, lat)),
+                )
             }
             ScenarioKind::CircleCrossing => {
                 let r = self.config.circle_crossing.radius;
@@ -144,8 +153,14 @@ impl Scenario {
             ScenarioKind::Custom => {
                 let c = &self.config.custom;
                 let j = c.jitter;
-                let start = Vec2::new(c.robot_start[0] + rng.range(-j, j), c.robot_start[1] + rng.range(-j, j));
-                let goal = Vec2::new(c.robot_goal[0] + rng.range(-j, j), c.robot_goal[1] + rng.range(-j, j));
+                let start = Vec2::new(
+                    c.robot_start[0] + rng.range(-j, j),
+                    c.robot_start[1] + rng.range(-j, j),
+                );
+                let goal = Vec2::new(
+                    c.robot_goal[0] + rng.range(-j, j),
+                    c.robot_goal[1] + rng.range(-j, j),
+                );
                 (start, goal)
             }
         };
@@ -219,14 +234,20 @@ impl Scenario {
         let h = &self.config.hallway;
         let margin = self.pedestrian.radius + SPAWN_GAP;
         let w = h.width / 2.0 - margin;
-        let x = if heading_right { h.length - margin } else { margin };
+        let x = if heading_right {
+            h.length - margin
+        } else {
+            margin
+        };
         Vec2::new(x, rng.range(-w, w))
     }
 
     /// The next goal of a pedestrian that reached `goal`.
     pub fn next_goal(&self, goal: Vec2, rng: &mut Rng) -> Vec2 {
         match self.config.name {
-            ScenarioKind::Hallway => self.hallway_goal(goal.x < self.config.hallway.length / 2.0, rng),
+            ScenarioKind::Hallway => {
+                self.hallway_goal(goal.x < self.config.hallway.length / 2.0, rng)
+            }
             ScenarioKind::CircleCrossing => {
                 let j = self.config.circle_crossing.jitter;
                 -goal + Vec2::new(rng.range(-j, j), rng.range(-j, j))
@@ -297,7 +318,8 @@ mod tests {
 
     #[test]
     fn pillars_are_solid() {
-        let config = Config::from_toml("[scenario.hallway]\npillars = [[10.0, 0.0, 0.5]]\n", "t").unwrap();
+        let config =
+            Config::from_toml("[scenario.hallway]\npillars = [[10.0, 0.0, 0.5]]\n", "t").unwrap();
         let scenario = Scenario::new(&config);
         assert_eq!(scenario.map().segments().len(), 8);
         assert!(!scenario.is_free(Vec2::new(10.0, 0.0), 0.01));

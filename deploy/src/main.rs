@@ -9,7 +9,11 @@ use throng_deploy::{scaling, supervisor};
 use throng_shared::Config;
 
 #[derive(Parser)]
-#[command(name = "supervisor", version, about = "Runs a throng training run: replay server, learner and actors")]
+#[command(
+    name = "supervisor",
+    version,
+    about = "Runs a throng training run: replay server, learner and actors"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -87,7 +91,10 @@ fn run(cli: Cli) -> Result<i32> {
                 .validate()
                 .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
             if actors == 0 || actors as usize > config.services.max_actors {
-                anyhow::bail!("--actors must be in 1..={} (services.max_actors)", config.services.max_actors);
+                anyhow::bail!(
+                    "--actors must be in 1..={} (services.max_actors)",
+                    config.services.max_actors
+                );
             }
             let bin_dir = match bin_dir {
                 Some(dir) => dir,

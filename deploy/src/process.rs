@@ -116,9 +116,9 @@ impl Process {
                 Ok(())
             });
         }
-        let child = command
-            .spawn()
-            .with_context(|| format!("starting {} ({})", self.role.name(), self.program.display()))?;
+        let child = command.spawn().with_context(|| {
+            format!("starting {} ({})", self.role.name(), self.program.display())
+        })?;
         tracing::info!(pid = child.id(), "started {}", self.role.name());
         self.child = Some(child);
         self.started = Instant::now();
@@ -139,7 +139,11 @@ impl Process {
     /// Reaps it if it ended, deciding what that means.
     pub fn check(&mut self) -> Result<Check> {
         let Some(child) = self.child.as_mut() else {
-            return Ok(if self.finished.is_some() { Check::Finished } else { Check::Running });
+            return Ok(if self.finished.is_some() {
+                Check::Finished
+            } else {
+                Check::Running
+            });
         };
         let Some(status) = child.try_wait().context("waiting for a child")? else {
             return Ok(Check::Running);
@@ -158,14 +162,17 @@ impl Process {
             return Ok(Check::GaveUp(status));
         }
         // 100 ms, 200 ms, 400 ms, ... capped at 5 s.
-        let backoff = Duration::from_millis(100 << (self.quick_crashes - 1).min(6)).min(Duration::from_secs(5));
+        let backoff = Duration::from_millis(100 << (self.quick_crashes - 1).min(6))
+            .min(Duration::from_secs(5));
         self.restart_at = Some(Instant::now() + backoff);
         Ok(Check::Crashed(status))
     }
 
     /// Whether a crashed child's backoff has passed.
     pub fn due_for_restart(&self) -> bool {
-        self.child.is_none() && self.finished.is_none() && self.restart_at.is_some_and(|t| Instant::now() >= t)
+        self.child.is_none()
+            && self.finished.is_none()
+            && self.restart_at.is_some_and(|t| Instant::now() >= t)
     }
 
     /// Sends `signal` to it, if it runs.
@@ -179,7 +186,11 @@ impl Process {
     }
 
     /// Waits up to `timeout` for it to exit, then kills it; returns its status.
-    pub fn wait_or_kill(&mut self, timeout: Duration, forced: impl Fn() -> bool) -> Result<Option<ExitStatus>> {
+    pub fn wait_or_kill(
+        &mut self,
+        timeout: Duration,
+        forced: impl Fn() -> bool,
+    ) -> Result<Option<ExitStatus>> {
         let Some(child) = self.child.as_mut() else {
             return Ok(self.finished);
         };

@@ -20,16 +20,29 @@ pub struct Row {
 
 /// Reads the CSV (header `actors,env_steps_per_s,ingested_per_s,updates_per_s,cores`).
 pub fn read(csv: &Path) -> Result<(Vec<Row>, u32)> {
-    let text = std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;
+    let text =
+        std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;
     let mut rows = Vec::new();
     let mut cores = 0;
     for (n, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         if f.len() < 5 {
-            bail!("{}:{}: expected 5 columns, found {}", csv.display(), n + 1, f.len());
+            bail!(
+                "{}:{}: expected 5 columns, found {}",
+                csv.display(),
+                n + 1,
+                f.len()
+            );
         }
         let num = |i: usize| -> Result<f64> {
-            f[i].parse::<f64>().with_context(|| format!("{}:{}: column {} is not a number", csv.display(), n + 1, i + 1))
+            f[i].parse::<f64>().with_context(|| {
+                format!(
+                    "{}:{}: column {} is not a number",
+                    csv.display(),
+                    n + 1,
+                    i + 1
+                )
+            })
         };
         rows.push(Row {
             actors: num(0)? as u32,
@@ -58,7 +71,10 @@ pub fn plot(csv: &Path, png: &Path) -> Result<()> {
         .flat_map(|r| [r.env_steps_per_s, r.ingested_per_s, r.updates_per_s])
         .fold(1.0f64, f64::max);
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("throng scaling on a {cores}-core machine"), ("sans-serif", 24))
+        .caption(
+            format!("throng scaling on a {cores}-core machine"),
+            ("sans-serif", 24),
+        )
         .margin(16)
         .x_label_area_size(44)
         .y_label_area_size(70)
@@ -81,9 +97,15 @@ pub fn plot(csv: &Path, png: &Path) -> Result<()> {
             .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))
             .context("drawing")?
             .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
         chart
-            .draw_series(points.into_iter().map(|p| Circle::new(p, 4, color.filled())))
+            .draw_series(
+                points
+                    .into_iter()
+                    .map(|p| Circle::new(p, 4, color.filled())),
+            )
             .context("drawing")?;
     }
     chart

@@ -57,10 +57,18 @@ impl Status {
 
     /// Takes in everything published since the last call.
     pub fn poll(&mut self) -> Result<()> {
-        while let Some(s) = self.replay_stats.receive().context("receiving replay stats")? {
+        while let Some(s) = self
+            .replay_stats
+            .receive()
+            .context("receiving replay stats")?
+        {
             self.replay = *s.payload();
         }
-        while let Some(s) = self.learner_status.receive().context("receiving learner status")? {
+        while let Some(s) = self
+            .learner_status
+            .receive()
+            .context("receiving learner status")?
+        {
             self.learner = *s.payload();
         }
         while let Some(s) = self.episodes.receive().context("receiving episodes")? {
@@ -69,8 +77,12 @@ impl Status {
             if self.recent.len() == RECENT {
                 self.recent.pop_front();
             }
-            self.recent
-                .push_back((e.outcome == Outcome::Success as u32, self.learner.weights_version.saturating_sub(e.policy_version)));
+            self.recent.push_back((
+                e.outcome == Outcome::Success as u32,
+                self.learner
+                    .weights_version
+                    .saturating_sub(e.policy_version),
+            ));
         }
         let now = Instant::now();
         match self.rate_base {

@@ -77,7 +77,15 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let mp = (5 * doy + 2) / 153;
     let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
     let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (if m <= 2 { yoe + era * 400 + 1 } else { yoe + era * 400 }, m, d)
+    (
+        if m <= 2 {
+            yoe + era * 400 + 1
+        } else {
+            yoe + era * 400
+        },
+        m,
+        d,
+    )
 }
 
 /// Refuses to start a run whose id is in use by live processes.
@@ -117,6 +125,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
     }
 
     let mut children = spawn_children(launch, &run_dir, &config_file)?;
+    write_pids(&run_dir, &children);
     let mut status = Status::new(&node, &ns, &launch.config)?;
     let bar = indicatif::ProgressBar::new_spinner();
     let interactive = std::io::IsTerminal::is_terminal(&std::io::stderr());
@@ -141,10 +150,18 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
                 Check::Running | Check::Finished => {}
                 Check::Crashed(status) => {
                     any_crashed = true;
-                    tracing::warn!("{} exited with {status}: restarting it (see {})", child.role.name(), child.log().display());
+                    tracing::warn!(
+                        "{} exited with {status}: restarting it (see {})",
+                        child.role.name(),
+                        child.log().display()
+                    );
                 }
                 Check::GaveUp(status) => {
-                    failure = Some(format!("{} kept crashing (last: {status}); see {}", child.role.name(), child.log().display()));
+                    failure = Some(format!(
+                        "{} kept crashing (last: {status}); see {}",
+                        child.role.name(),
+                        child.log().display()
+                    ));
                 }
             }
         }
@@ -156,15 +173,22 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
             let n = node.try_cleanup_dead_nodes().cleanups;
             tracing::info!("cleaned up {n} dead node(s)");
         }
+        let mut restarted = false;
         for child in children.iter_mut().filter(|c| c.due_for_restart()) {
             child.restarts += 1;
             restarts += 1;
             let extra = restart_args(child.role, child.restarts);
             child.start(&extra)?;
+            restarted = true;
+        }
+        if restarted {
+            write_pids(&run_dir, &children);
         }
         // A finished learner (max_updates, last lockstep round) or a full set of finished
         // actors ends the run.
-        let learner_done = children.iter().any(|c| c.role == Role::Learner && c.finished.is_some());
+        let learner_done = children
+            .iter()
+            .any(|c| c.role == Role::Learner && c.finished.is_some());
         let actors_done = children
             .iter()
             .filter(|c| matches!(c.role, Role::Actor(_)))
@@ -209,7 +233,12 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
 
 fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Result<Vec<Process>> {
     let bin = |name: &str| launch.bin_dir.join(name);
-    let log = |role: &Role| run_dir.root().join("logs").join(format!("{}.log", role.name()));
+    let log = |role: &Role| {
+        run_dir
+            .root()
+            .join("logs")
+            .join(format!("{}.log", role.name()))
+    };
     let common = vec![
         "--run-id".to_string(),
         launch.run_id.clone(),
@@ -219,21 +248,46 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
     let mut children = Vec::new();
     let mut replay_args = common.clone();
     replay_args.extend(["--actors".into(), launch.actors.to_string()]);
-    children.push(Process::new(Role::Replay, bin("replay-server"), replay_args, log(&Role::Replay)));
+    children.push(Process::new(
+        Role::Replay,
+        bin("replay-server"),
+        replay_args,
+        log(&Role::Replay),
+    ));
     let mut learner_args = vec!["run".to_string()];
     learner_args.extend(common.clone());
     learner_args.push("--resume".into());
-    children.push(Process::new(Role::Learner, bin("learner"), learner_args, log(&Role::Learner)));
+    children.push(Process::new(
+        Role::Learner,
+        bin("learner"),
+        learner_args,
+        log(&Role::Learner),
+    ));
     for i in 0..launch.actors {
         let mut args = vec!["run".to_string()];
         args.extend(common.clone());
-        args.extend(["--actor-id".into(), i.to_string(), "--actors".into(), launch.actors.to_string()]);
-        children.push(Process::new(Role::Actor(i), bin("actor"), args, log(&Role::Actor(i))));
+        args.extend([
+            "--actor-id".into(),
+            i.to_string(),
+            "--actors".into(),
+            launch.actors.to_string(),
+        ]);
+        children.push(Process::new(
+            Role::Actor(i),
+            bin("actor"),
+            args,
+            log(&Role::Actor(i)),
+        ));
     }
     if launch.config.learner.eval_interval > 0 && !launch.config.lockstep.enabled {
         let mut args = vec!["evaluate".to_string()];
         args.extend(common);
-        children.push(Process::new(Role::Evaluator, bin("actor"), args, log(&Role::Evaluator)));
+        children.push(Process::new(
+            Role::Evaluator,
+            bin("actor"),
+            args,
+            log(&Role::Evaluator),
+        ));
     }
     for child in &mut children {
         let extra = restart_args(child.role, 0);
@@ -242,11 +296,27 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
     Ok(children)
 }
 
+/// Writes `processes.json`: each running child's pid, for users and tests.
+fn write_pids(run_dir: &RunDir, children: &[Process]) {
+    let pids: serde_json::Map<String, serde_json::Value> = children
+        .iter()
+        .filter_map(|c| c.pid().map(|p| (c.role.name(), serde_json::json!(p))))
+        .collect();
+    let path = run_dir.root().join("processes.json");
+    let text = serde_json::to_vec_pretty(&pids).unwrap_or_default();
+    if let Err(e) = throng_shared::run::write_atomic(&path, &text) {
+        tracing::warn!("cannot write {}: {e}", path.display());
+    }
+}
+
 /// Arguments that differ between starts of a child.
 fn restart_args(role: Role, restarts: u32) -> Vec<String> {
     match role {
         // A restarted actor numbers its batches afresh under a new incarnation.
-        Role::Actor(i) => vec!["--incarnation".into(), (u64::from(i) << 32 | u64::from(restarts)).to_string()],
+        Role::Actor(i) => vec![
+            "--incarnation".into(),
+            (u64::from(i) << 32 | u64::from(restarts)).to_string(),
+        ],
         _ => Vec::new(),
     }
 }
@@ -267,7 +337,11 @@ fn stop_children(children: &mut [Process], forced: &dyn Fn() -> bool) -> Result<
             if let Some(status) = child.wait_or_kill(Duration::from_secs(60), forced)? {
                 if !status.success() {
                     clean = false;
-                    tracing::warn!("{} exited with {status} (see {})", child.role.name(), child.log().display());
+                    tracing::warn!(
+                        "{} exited with {status} (see {})",
+                        child.role.name(),
+                        child.log().display()
+                    );
                 }
             }
         }
@@ -276,18 +350,21 @@ fn stop_children(children: &mut [Process], forced: &dyn Fn() -> bool) -> Result<
 }
 
 /// Removes what the run left in `/dev/shm` and in iceoryx2's directories once every process
-/// is gone (normally nothing is left; a killed process can leave files behind).
+/// is gone (iceoryx2's management file, and whatever a killed process left); returns the files
+/// that could not be removed (normally none).
 fn remove_leftovers(ns: &RunNamespace) -> Vec<PathBuf> {
-    let left = services::shm_files(ns);
-    for path in &left {
-        tracing::warn!("removing leftover {}", path.display());
-        let _ = std::fs::remove_file(path);
-    }
-    let _ = std::fs::remove_dir_all(ns.root_dir());
-    left
+    let removed = services::remove_run_files_if_last(ns);
+    tracing::debug!("removed {removed} iceoryx2 file(s) of the run");
+    services::shm_files(ns)
 }
 
-fn print_summary(launch: &Launch, run_dir: &RunDir, elapsed: Duration, restarts: u32, leftovers: &[PathBuf]) {
+fn print_summary(
+    launch: &Launch,
+    run_dir: &RunDir,
+    elapsed: Duration,
+    restarts: u32,
+    leftovers: &[PathBuf],
+) {
     let read = |name: &str| -> Option<serde_json::Value> {
         let text = std::fs::read_to_string(run_dir.report_file(name)).ok()?;
         serde_json::from_str(&text).ok()
@@ -302,20 +379,37 @@ fn print_summary(launch: &Launch, run_dir: &RunDir, elapsed: Duration, restarts:
     }
     let replay = read("replay-server");
     let learner = read("learner");
-    println!("run {} finished after {:.0} s", launch.run_id, elapsed.as_secs_f64());
+    println!(
+        "run {} finished after {:.0} s",
+        launch.run_id,
+        elapsed.as_secs_f64()
+    );
     println!(
         "  transitions: {sent} sent by {} actor(s), {} received, {} stored, {} lost",
         launch.actors,
-        replay.as_ref().map_or(0, |r| r["received"].as_u64().unwrap_or(0)),
-        replay.as_ref().map_or(0, |r| r["inserted"].as_u64().unwrap_or(0)),
-        replay.as_ref().map_or(0, |r| r["lost"].as_u64().unwrap_or(0)),
+        replay
+            .as_ref()
+            .map_or(0, |r| r["received"].as_u64().unwrap_or(0)),
+        replay
+            .as_ref()
+            .map_or(0, |r| r["inserted"].as_u64().unwrap_or(0)),
+        replay
+            .as_ref()
+            .map_or(0, |r| r["lost"].as_u64().unwrap_or(0)),
     );
     println!(
         "  learner: {} updates, weights version {}; weight versions loaded per actor: {versions:?}",
-        learner.as_ref().map_or(0, |r| r["updates"].as_u64().unwrap_or(0)),
-        learner.as_ref().map_or(0, |r| r["weights_version"].as_u64().unwrap_or(0)),
+        learner
+            .as_ref()
+            .map_or(0, |r| r["updates"].as_u64().unwrap_or(0)),
+        learner
+            .as_ref()
+            .map_or(0, |r| r["weights_version"].as_u64().unwrap_or(0)),
     );
-    println!("  restarts: {restarts}; shared-memory files left: {}", leftovers.len());
+    println!(
+        "  restarts: {restarts}; shared-memory files left: {}",
+        leftovers.len()
+    );
     println!("  files: {}", run_dir.root().display());
     println!("    config.toml, metrics.jsonl, checkpoints/, replay/, reports/, logs/, plots/");
 }

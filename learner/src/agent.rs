@@ -73,7 +73,12 @@ impl Agent {
     /// the critic's Q(s, μ(s)) for DDPG.
     pub fn mean_max_q(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
         match self {
-            Agent::Dqn(a) => a.acting_network().forward(scans, state).max_dim(1).mean().into_scalar::<f32>(),
+            Agent::Dqn(a) => a
+                .acting_network()
+                .forward(scans, state)
+                .max_dim(1)
+                .mean()
+                .into_scalar::<f32>(),
             Agent::Ddpg(a) => a.mean_q_of_policy(scans, state),
         }
     }

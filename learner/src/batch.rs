@@ -7,7 +7,7 @@
 use burn::prelude::*;
 use throng_shared::config::Config;
 use throng_shared::network::ObservationBatch;
-use throng_shared::wire::SampledTransition;
+use throng_shared::wire::{NO_ACTION_INDEX, SampledTransition};
 
 /// A batch in host memory, reused from one sample to the next.
 #[derive(Debug, Clone)]
@@ -17,7 +17,7 @@ pub struct HostBatch {
     /// s': the same shapes.
     pub next: ObservationBatch,
     /// Discrete action indices `[B]`.
-    pub action_index: Vec<i64>,
+    pub action_index: Vec<i32>,
     /// Continuous actions `[B, action_dim]`.
     pub action: Vec<f32>,
     /// n-step returns `[B]`.
@@ -96,7 +96,13 @@ impl HostBatch {
             let t = &item.transition;
             self.obs.push(&t.obs);
             self.next.push(&t.next_obs);
-            self.action_index.push(i64::from(t.action_index));
+            // Continuous transitions carry no index; 0 is a placeholder DDPG never reads.
+            self.action_index
+                .push(if t.action_index == NO_ACTION_INDEX {
+                    0
+                } else {
+                    t.action_index as i32
+                });
             self.action.extend_from_slice(&t.action[..self.action_dim]);
             self.reward.push(t.reward);
             self.discount.push(t.discount);
@@ -110,7 +116,8 @@ impl HostBatch {
         let b = self.len();
         let (scans, state) = self.obs.to_tensors(device);
         let (next_scans, next_state) = self.next.to_tensors(device);
-        let column = |v: &[f32]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [b, 1]), device);
+        let column =
+            |v: &[f32]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [b, 1]), device);
         // A continuous action of a discrete (DQN) transition is unused: actions are always laid
         // out, the agents read what they need.
         DeviceBatch {
@@ -118,8 +125,14 @@ impl HostBatch {
             state,
             next_scans,
             next_state,
-            action_index: Tensor::<2, Int>::from_data(TensorData::new(self.action_index.clone(), [b, 1]), device),
-            action: Tensor::from_data(TensorData::new(self.action.clone(), [b, self.action_dim]), device),
+            action_index: Tensor::<2, Int>::from_data(
+                TensorData::new(self.action_index.clone(), [b, 1]),
+                device,
+            ),
+            action: Tensor::from_data(
+                TensorData::new(self.action.clone(), [b, self.action_dim]),
+                device,
+            ),
             reward: column(&self.reward),
             discount: column(&self.discount),
             weight: column(&self.weight),

@@ -102,19 +102,30 @@ impl CheckpointWriter {
 
     /// Adds a module's parameters (burnpack).
     pub fn module<M: Module>(&mut self, name: &str, module: &M) -> Result<(), CheckpointError> {
-        let bytes = module.clone().into_record().into_bytes().map_err(|e| CheckpointError::Record {
-            path: self.dir.join(name),
-            message: format!("{e:?}"),
-        })?;
+        let bytes =
+            module
+                .clone()
+                .into_record()
+                .into_bytes()
+                .map_err(|e| CheckpointError::Record {
+                    path: self.dir.join(name),
+                    message: format!("{e:?}"),
+                })?;
         self.bytes(name, &bytes)
     }
 
     /// Adds an optimiser's state (burnpack).
-    pub fn optimizer(&mut self, name: &str, optimizer: &ModuleOptimizer) -> Result<(), CheckpointError> {
-        let bytes = optimizer.into_bytes().map_err(|e| CheckpointError::Record {
-            path: self.dir.join(name),
-            message: format!("{e:?}"),
-        })?;
+    pub fn optimizer(
+        &mut self,
+        name: &str,
+        optimizer: &ModuleOptimizer,
+    ) -> Result<(), CheckpointError> {
+        let bytes = optimizer
+            .into_bytes()
+            .map_err(|e| CheckpointError::Record {
+                path: self.dir.join(name),
+                message: format!("{e:?}"),
+            })?;
         self.bytes(name, &bytes)
     }
 
@@ -141,14 +152,16 @@ impl CheckpointWriter {
 
     /// Writes the MANIFEST, then DONE: from here on the checkpoint counts as complete.
     pub fn finish(self) -> Result<PathBuf, CheckpointError> {
-        let manifest = serde_json::to_vec_pretty(&self.entries).map_err(|e| CheckpointError::Record {
-            path: self.dir.join("MANIFEST"),
-            message: e.to_string(),
-        })?;
+        let manifest =
+            serde_json::to_vec_pretty(&self.entries).map_err(|e| CheckpointError::Record {
+                path: self.dir.join("MANIFEST"),
+                message: e.to_string(),
+            })?;
         let path = self.dir.join("MANIFEST");
         write_atomic(&path, &manifest).map_err(io(&path))?;
         let done = self.dir.join("DONE");
-        write_atomic(&done, format!("{:#018x}\n", checksum(&manifest)).as_bytes()).map_err(io(&done))?;
+        write_atomic(&done, format!("{:#018x}\n", checksum(&manifest)).as_bytes())
+            .map_err(io(&done))?;
         Ok(self.dir)
     }
 }
@@ -172,18 +185,26 @@ impl CheckpointReader {
             .and_then(|n| n.to_str())
             .and_then(|n| n.parse::<u64>().ok())
             .ok_or_else(|| damaged("not a checkpoint directory name".into()))?;
-        let done = std::fs::read_to_string(dir.join("DONE"))
-            .map_err(|_| damaged("incomplete: no DONE marker (the learner stopped while writing it)".into()))?;
-        let manifest = std::fs::read(dir.join("MANIFEST")).map_err(|_| damaged("no MANIFEST".into()))?;
+        let done = std::fs::read_to_string(dir.join("DONE")).map_err(|_| {
+            damaged("incomplete: no DONE marker (the learner stopped while writing it)".into())
+        })?;
+        let manifest =
+            std::fs::read(dir.join("MANIFEST")).map_err(|_| damaged("no MANIFEST".into()))?;
         if done.trim() != format!("{:#018x}", checksum(&manifest)) {
-            return Err(damaged("the MANIFEST does not match the DONE marker".into()));
+            return Err(damaged(
+                "the MANIFEST does not match the DONE marker".into(),
+            ));
         }
-        let entries: Vec<Entry> =
-            serde_json::from_slice(&manifest).map_err(|e| damaged(format!("unreadable MANIFEST: {e}")))?;
+        let entries: Vec<Entry> = serde_json::from_slice(&manifest)
+            .map_err(|e| damaged(format!("unreadable MANIFEST: {e}")))?;
         for entry in &entries {
-            let bytes = std::fs::read(dir.join(&entry.name)).map_err(|_| damaged(format!("{} is missing", entry.name)))?;
+            let bytes = std::fs::read(dir.join(&entry.name))
+                .map_err(|_| damaged(format!("{} is missing", entry.name)))?;
             if bytes.len() as u64 != entry.len || checksum(&bytes) != entry.checksum {
-                return Err(damaged(format!("{} is corrupt (length or checksum mismatch)", entry.name)));
+                return Err(damaged(format!(
+                    "{} is corrupt (length or checksum mismatch)",
+                    entry.name
+                )));
             }
         }
         Ok(Self {
@@ -223,19 +244,26 @@ impl CheckpointReader {
     /// `module` with the parameters of file `name`.
     pub fn module<M: Module>(&self, name: &str, module: M) -> Result<M, CheckpointError> {
         let path = self.dir.join(name);
-        let record = burn::store::ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.bytes(name)?))
+        let record =
+            burn::store::ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.bytes(name)?))
+                .map_err(|e| CheckpointError::Record {
+                    path: path.clone(),
+                    message: format!("{e:?}"),
+                })?;
+        module
+            .try_load_record(record)
             .map_err(|e| CheckpointError::Record {
-                path: path.clone(),
+                path,
                 message: format!("{e:?}"),
-            })?;
-        module.try_load_record(record).map_err(|e| CheckpointError::Record {
-            path,
-            message: format!("{e:?}"),
-        })
+            })
     }
 
     /// `optimizer` with the state of file `name`.
-    pub fn optimizer(&self, name: &str, optimizer: ModuleOptimizer) -> Result<ModuleOptimizer, CheckpointError> {
+    pub fn optimizer(
+        &self,
+        name: &str,
+        optimizer: ModuleOptimizer,
+    ) -> Result<ModuleOptimizer, CheckpointError> {
         let path = self.dir.join(name);
         optimizer
             .from_bytes(Bytes::from_bytes_vec(self.bytes(name)?))
@@ -320,7 +348,10 @@ mod tests {
         assert_eq!(reader.updates(), 200);
         assert_eq!(reader.bytes("state").unwrap(), b"b");
         let err = CheckpointReader::open(&fourth).unwrap_err().to_string();
-        assert!(err.contains("000000000400") && err.contains("DONE"), "{err}");
+        assert!(
+            err.contains("000000000400") && err.contains("DONE"),
+            "{err}"
+        );
         let err = CheckpointReader::open(&third).unwrap_err().to_string();
         assert!(err.contains("corrupt"), "{err}");
         std::fs::remove_dir_all(root).unwrap();

@@ -39,8 +39,14 @@ pub struct Ddpg {
 impl Ddpg {
     /// A fresh agent on `device` (autodiff), targets equal to the networks.
     pub fn new(config: &Config, device: &Device, rng: &mut Rng) -> Self {
-        let actor = initialize(PolicyNetwork::new(&NetworkSpec::policy(config), device), rng);
-        let critic = initialize(CriticNetwork::new(&NetworkSpec::critic(config), device), rng);
+        let actor = initialize(
+            PolicyNetwork::new(&NetworkSpec::policy(config), device),
+            rng,
+        );
+        let critic = initialize(
+            CriticNetwork::new(&NetworkSpec::critic(config), device),
+            rng,
+        );
         Self {
             config: config.ddpg.clone(),
             actor_target: actor.valid(),
@@ -62,23 +68,29 @@ impl Ddpg {
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
         // 2. y = R + γ^k Q'(s', μ'(s')).
-        let next_action = self.actor_target.forward(batch.next_scans.clone(), batch.next_state.clone());
-        let next_q = self
-            .critic_target
-            .forward(batch.next_scans.clone(), batch.next_state.clone(), next_action);
+        let next_action = self
+            .actor_target
+            .forward(batch.next_scans.clone(), batch.next_state.clone());
+        let next_q = self.critic_target.forward(
+            batch.next_scans.clone(),
+            batch.next_state.clone(),
+            next_action,
+        );
         let y = batch.reward.clone() + batch.discount.clone() * next_q;
 
         // 3. Critic: importance-weighted squared error of y − Q(s, a).
-        let q = self
-            .critic
-            .forward(batch.scans.clone(), batch.state.clone(), batch.action.clone());
+        let q = self.critic.forward(
+            batch.scans.clone(),
+            batch.state.clone(),
+            batch.action.clone(),
+        );
         let td = y - q.clone();
         let critic_loss = (td.clone().square() * batch.weight.clone()).mean();
         let mut grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
         let grad_norm = clip_global_norm(&self.critic, &mut grads, c.grad_clip_norm);
-        self.critic = self
-            .critic_optimizer
-            .step(c.critic_learning_rate, self.critic.clone(), grads);
+        self.critic =
+            self.critic_optimizer
+                .step(c.critic_learning_rate, self.critic.clone(), grads);
 
         // 4. Actor: ascend Q(s, μ(s)). The critic is a plain copy here: the gradient reaches
         //    the action through its weights without computing the critic's own gradients.
@@ -114,7 +126,11 @@ impl Ddpg {
     /// Mean Q(s, μ(s)) over the given states.
     pub fn mean_q_of_policy(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
         let action = self.actor.valid().forward(scans.clone(), state.clone());
-        self.critic.valid().forward(scans, state, action).mean().into_scalar::<f32>()
+        self.critic
+            .valid()
+            .forward(scans, state, action)
+            .mean()
+            .into_scalar::<f32>()
     }
 
     /// Writes the agent's parts into a checkpoint.

@@ -85,11 +85,20 @@ impl Dqn {
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
         // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
-        let next_q_target = self.target.forward(batch.next_scans.clone(), batch.next_state.clone());
-        let next_q_online = c
-            .double
-            .then(|| self.online.valid().forward(batch.next_scans.clone(), batch.next_state.clone()));
-        let y = td_target(batch.reward.clone(), batch.discount.clone(), next_q_target, next_q_online);
+        let next_q_target = self
+            .target
+            .forward(batch.next_scans.clone(), batch.next_state.clone());
+        let next_q_online = c.double.then(|| {
+            self.online
+                .valid()
+                .forward(batch.next_scans.clone(), batch.next_state.clone())
+        });
+        let y = td_target(
+            batch.reward.clone(),
+            batch.discount.clone(),
+            next_q_target,
+            next_q_online,
+        );
 
         // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a).
         let q = self
@@ -101,7 +110,9 @@ impl Dqn {
 
         let mut grads = GradientsParams::from_grads(loss.backward(), &self.online);
         let grad_norm = clip_global_norm(&self.online, &mut grads, c.grad_clip_norm);
-        self.online = self.optimizer.step(c.learning_rate, self.online.clone(), grads);
+        self.online = self
+            .optimizer
+            .step(c.learning_rate, self.online.clone(), grads);
         self.updates += 1;
 
         // 4. Every C updates, Q̂ ← Q.
@@ -144,7 +155,10 @@ mod tests {
 
     fn t(values: &[f32], rows: usize) -> Tensor<2> {
         let cols = values.len() / rows;
-        Tensor::from_data(TensorData::new(values.to_vec(), [rows, cols]), &Device::flex())
+        Tensor::from_data(
+            TensorData::new(values.to_vec(), [rows, cols]),
+            &Device::flex(),
+        )
     }
 
     #[test]
@@ -155,13 +169,21 @@ mod tests {
         let next_q_target = t(&[2.0, 5.0, 1.0, 3.0, 4.0, 9.0], 2);
         let next_q_online = t(&[0.1, 0.2, 0.9, 7.0, 0.0, 0.0], 2);
         // Double: a* = [2, 0] from the online net, valued by the target: 1.0 and 3.0.
-        let y: Vec<f32> = td_target(reward.clone(), discount.clone(), next_q_target.clone(), Some(next_q_online))
+        let y: Vec<f32> = td_target(
+            reward.clone(),
+            discount.clone(),
+            next_q_target.clone(),
+            Some(next_q_online),
+        )
+        .into_data()
+        .iter::<f32>()
+        .collect();
+        assert_eq!(y, vec![1.0 + 0.9 * 1.0, -0.5]);
+        // Plain DQN: max of the target: 5.0 (and nothing after the terminal one).
+        let y: Vec<f32> = td_target(reward, discount, next_q_target, None)
             .into_data()
             .iter::<f32>()
             .collect();
-        assert_eq!(y, vec![1.0 + 0.9 * 1.0, -0.5]);
-        // Plain DQN: max of the target: 5.0 (and nothing after the terminal one).
-        let y: Vec<f32> = td_target(reward, discount, next_q_target, None).into_data().iter::<f32>().collect();
         assert_eq!(y, vec![1.0 + 0.9 * 5.0, -0.5]);
     }
 

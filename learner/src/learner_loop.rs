@@ -20,15 +20,18 @@ use crate::agent::Agent;
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointReader, CheckpointWriter, prune};
 use crate::dqn::UpdateOutput;
-use crate::metrics::{EpisodeWindow, MetricsWriter, episode_record};
+use crate::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
 use crate::optim::training_device;
-use crate::pipeline::{Demand, Delivery, Pipeline};
+use crate::pipeline::{Delivery, Demand, Pipeline};
+use crate::plots::Plots;
 use throng_shared::config::Config;
 use throng_shared::run::RunDir;
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_PRIORITY_UPDATES, RunNamespace};
 use throng_shared::weights::{self, PolicyFile, Publication};
-use throng_shared::wire::{EpisodeStats, LearnerStatus, PriorityUpdate, ReplayStats, WeightsHeader};
+use throng_shared::wire::{
+    EpisodeStats, EvaluationResult, LearnerStatus, PriorityUpdate, ReplayStats, WeightsHeader,
+};
 
 /// Counters a checkpoint carries besides the networks.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -146,7 +149,10 @@ impl Learner {
         };
         policy.write(&w.dir().join("policy.weights"))?;
         w.adopt("policy.weights")?;
-        match self.agent.export_safetensors(&w.dir().join("policy.safetensors")) {
+        match self
+            .agent
+            .export_safetensors(&w.dir().join("policy.safetensors"))
+        {
             Ok(()) => w.adopt("policy.safetensors")?,
             Err(e) => tracing::warn!("safetensors export failed: {e}"),
         }
@@ -168,9 +174,14 @@ impl Learner {
     fn publish_weights(&mut self, publisher: &Publisher<Ipc, [f32], WeightsHeader>) -> Result<()> {
         self.state.weights_version += 1;
         let (values, layout_id) = self.agent.acting_weights();
-        let mut sample = publisher.loan_slice_uninit(values.len()).context("loaning a weights sample")?;
+        let mut sample = publisher
+            .loan_slice_uninit(values.len())
+            .context("loaning a weights sample")?;
         *sample.user_header_mut() = weights::header(&values, layout_id, self.publication());
-        sample.write_from_slice(&values).send().context("publishing weights")?;
+        sample
+            .write_from_slice(&values)
+            .send()
+            .context("publishing weights")?;
         Ok(())
     }
 
@@ -180,13 +191,24 @@ impl Learner {
         keys: &[u64],
         out: &UpdateOutput,
     ) -> Result<()> {
-        let sample = publisher.loan_slice_uninit(keys.len()).context("loaning a priorities sample")?;
-        let sample = sample.write_from_fn(|i| PriorityUpdate {
-            key: keys[i],
-            priority: out.td_abs[i],
-            reserved: 0,
-        });
-        sample.send().context("sending priorities")?;
+        loop {
+            let sample = publisher
+                .loan_slice_uninit(keys.len())
+                .context("loaning a priorities sample")?;
+            let sample = sample.write_from_fn(|i| PriorityUpdate {
+                key: keys[i],
+                priority: out.td_abs[i],
+                reserved: 0,
+            });
+            match sample.send() {
+                // A signal interrupted a send waiting for buffer space: nothing was delivered.
+                Err(iceoryx2::port::SendError::InternalError) => continue,
+                result => {
+                    result.context("sending priorities")?;
+                    break;
+                }
+            }
+        }
         self.state.priority_messages += 1;
         Ok(())
     }
@@ -194,8 +216,11 @@ impl Learner {
     /// Runs until SIGINT/SIGTERM, `learner.max_updates`, or the last lockstep round; then
     /// checkpoints and writes its report.
     pub fn run(mut self, ns: &RunNamespace) -> Result<LearnerReport> {
-        throng_shared::run::write_atomic(&self.run_dir.config_file(), self.config.to_toml().as_bytes())
-            .context("writing the run's config.toml")?;
+        throng_shared::run::write_atomic(
+            &self.run_dir.config_file(),
+            self.config.to_toml().as_bytes(),
+        )
+        .context("writing the run's config.toml")?;
         let node = ns.node("learner")?;
         let _janitor = Janitor::spawn(ns, "learner-janitor", Duration::from_millis(100));
         let (values, _) = self.agent.acting_weights();
@@ -221,6 +246,10 @@ impl Learner {
             .subscriber_builder()
             .create()
             .context("subscribing to replay stats")?;
+        let evaluations = services::open_evaluations(&node, ns, &self.config)?
+            .subscriber_builder()
+            .create()
+            .context("subscribing to evaluations")?;
         let mut metrics = MetricsWriter::open(&self.run_dir.metrics_file())
             .with_context(|| format!("opening {}", self.run_dir.metrics_file().display()))?;
 
@@ -233,6 +262,9 @@ impl Learner {
             "weights published; learning"
         );
         let pipeline = Pipeline::spawn(&self.config, ns);
+        let mut plots = Plots::new(self.run_dir.plots_dir());
+        let plot_every = Duration::from_secs_f64(self.config.learner.plot_interval);
+        let mut last_plot = Instant::now();
 
         let started = Instant::now();
         let mut period = Period::new();
@@ -246,20 +278,30 @@ impl Learner {
 
         let mut last_connect = Instant::now();
         'run: loop {
-            if node.wait(Duration::ZERO).is_err() || (max_updates > 0 && self.state.updates >= max_updates) {
+            if node.wait(Duration::ZERO).is_err()
+                || (max_updates > 0 && self.state.updates >= max_updates)
+            {
                 break;
             }
             if last_connect.elapsed() >= Duration::from_millis(50) {
                 // Delivers the newest weights (history 1) to actors that subscribed since the
                 // last publication, e.g. a restarted one.
                 last_connect = Instant::now();
-                weights_pub.update_connections().context("connecting weights subscribers")?;
+                weights_pub
+                    .update_connections()
+                    .context("connecting weights subscribers")?;
             }
             while let Some(sample) = episodes.receive().context("receiving episodes")? {
                 pending_episodes.push(*sample.payload());
             }
             while let Some(sample) = replay_stats.receive().context("receiving replay stats")? {
                 replay = *sample.payload();
+            }
+            while let Some(sample) = evaluations.receive().context("receiving evaluations")? {
+                let result = *sample.payload();
+                metrics.write(&eval_record(&result))?;
+                plots.add_eval(&result);
+                self.advance_curriculum(&result);
             }
             if lockstep.enabled {
                 let round = self.state.round + 1;
@@ -273,7 +315,9 @@ impl Learner {
                         if node.wait(Duration::ZERO).is_err() {
                             break 'run;
                         }
-                        weights_pub.update_connections().context("connecting weights subscribers")?;
+                        weights_pub
+                            .update_connections()
+                            .context("connecting weights subscribers")?;
                         if let Some(d) = pipeline.next(Duration::from_millis(10))? {
                             break d;
                         }
@@ -282,7 +326,9 @@ impl Learner {
                     let Delivery::Batch(fetched) = delivery else {
                         break; // below min_size: this round makes no updates
                     };
-                    fixed_states.get_or_insert_with(|| (fetched.batch.scans.clone(), fetched.batch.state.clone()));
+                    fixed_states.get_or_insert_with(|| {
+                        (fetched.batch.scans.clone(), fetched.batch.state.clone())
+                    });
                     let out = self.update(&fetched.batch);
                     self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
                     period.add(&out);
@@ -301,7 +347,13 @@ impl Learner {
                     metrics.write(&episode_record(&e))?;
                 }
                 self.publish_weights(&weights_pub)?;
-                let record = self.learner_record(&mut period, &replay, fixed_states.as_ref(), started, data_wait);
+                let record = self.learner_record(
+                    &mut period,
+                    &replay,
+                    fixed_states.as_ref(),
+                    started,
+                    data_wait,
+                );
                 metrics.write(&record)?;
                 metrics.flush()?;
                 if lockstep.rounds > 0 && round >= lockstep.rounds {
@@ -320,7 +372,9 @@ impl Learner {
             let delivery = pipeline.next(Duration::from_millis(10))?;
             data_wait += wait.elapsed();
             if let Some(Delivery::Batch(fetched)) = delivery {
-                fixed_states.get_or_insert_with(|| (fetched.batch.scans.clone(), fetched.batch.state.clone()));
+                fixed_states.get_or_insert_with(|| {
+                    (fetched.batch.scans.clone(), fetched.batch.state.clone())
+                });
                 let out = self.update(&fetched.batch);
                 self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
                 period.add(&out);
@@ -331,8 +385,18 @@ impl Learner {
                     self.checkpoint()?;
                 }
             }
+            if last_plot.elapsed() >= plot_every {
+                last_plot = Instant::now();
+                plots.draw();
+            }
             if period.started.elapsed() >= report_every {
-                let record = self.learner_record(&mut period, &replay, fixed_states.as_ref(), started, data_wait);
+                let record = self.learner_record(
+                    &mut period,
+                    &replay,
+                    fixed_states.as_ref(),
+                    started,
+                    data_wait,
+                );
                 metrics.write(&record)?;
                 metrics.flush()?;
                 let _ = status_pub.send_copy(LearnerStatus {
@@ -345,6 +409,7 @@ impl Learner {
         }
 
         drop(pipeline);
+        plots.draw();
         let dir = self.checkpoint()?;
         metrics.flush()?;
         let elapsed = started.elapsed().as_secs_f64().max(1e-9);
@@ -357,9 +422,38 @@ impl Learner {
             updates_per_second: (self.state.updates - self.resumed_from) as f64 / elapsed,
             resumed_from: self.resumed_from,
         };
-        self.run_dir.write_report("learner", &report).context("writing the learner report")?;
+        self.run_dir
+            .write_report("learner", &report)
+            .context("writing the learner report")?;
         tracing::info!(updates = report.updates, checkpoint = %dir.display(), "learner done");
         Ok(report)
+    }
+
+    /// Moves to the next curriculum stage when the greedy success rate on the current crowd
+    /// size reaches the stage's threshold. The network simply goes on training (warm start).
+    fn advance_curriculum(&mut self, result: &EvaluationResult) {
+        let stages = &self.config.curriculum.stages;
+        let stage = self.state.stage as usize;
+        let Some(current) = stages.get(stage) else {
+            return;
+        };
+        if result.pedestrians as usize != current.pedestrians
+            || f64::from(result.success_rate) < current.success
+        {
+            return;
+        }
+        if let Some(next) = stages.get(stage + 1) {
+            self.state.stage += 1;
+            self.state.pedestrians = next.pedestrians as u32;
+            tracing::info!(
+                stage = self.state.stage,
+                pedestrians = next.pedestrians,
+                updates = self.state.updates,
+                "curriculum: greedy success {:.0}% reached {:.0}%, advancing",
+                100.0 * result.success_rate,
+                100.0 * current.success
+            );
+        }
     }
 
     fn learner_record(
@@ -383,7 +477,10 @@ impl Learner {
         fields.insert("losses/mean_q".into(), json!(period.mean_q / n));
         fields.insert("losses/grad_norm".into(), json!(period.grad_norm / n));
         if let Some((scans, state)) = fixed {
-            fields.insert("losses/fixed_max_q".into(), json!(self.agent.mean_max_q(scans.clone(), state.clone())));
+            fields.insert(
+                "losses/fixed_max_q".into(),
+                json!(self.agent.mean_max_q(scans.clone(), state.clone())),
+            );
         }
         period.window.fields(&mut fields);
         fields.insert("charts/pedestrians".into(), json!(self.state.pedestrians));

@@ -9,6 +9,7 @@
 
 pub mod agent;
 pub mod batch;
+pub mod bench;
 pub mod checkpoint;
 pub mod ddpg;
 pub mod dqn;
@@ -16,6 +17,7 @@ pub mod learner_loop;
 pub mod metrics;
 pub mod optim;
 pub mod pipeline;
+pub mod plots;
 
 pub use agent::Agent;
 pub use ddpg::Ddpg;

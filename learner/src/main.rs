@@ -4,12 +4,17 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use throng_learner::Learner;
+use throng_learner::{Learner, bench};
+use throng_shared::config::Algorithm;
 use throng_shared::run::RunDir;
 use throng_shared::{Config, RunNamespace};
 
 #[derive(Parser)]
-#[command(name = "learner", version, about = "throng's learner: DQN or DDPG on burn")]
+#[command(
+    name = "learner",
+    version,
+    about = "throng's learner: DQN or DDPG on burn"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -34,6 +39,24 @@ enum Command {
         /// Continue from the newest complete checkpoint of the run, if there is one.
         #[arg(long)]
         resume: bool,
+    },
+    /// Time one update of the configured network (DQN and DDPG) on a synthetic batch.
+    Bench {
+        /// Configuration (TOML) laid over the defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override one key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Updates to time per algorithm.
+        #[arg(long, default_value_t = 50)]
+        updates: usize,
+        /// dqn, ddpg or both.
+        #[arg(long, default_value = "both")]
+        algorithm: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -65,6 +88,43 @@ fn run(cli: Cli) -> Result<()> {
             let result = Learner::new(&config, run_dir, resume)?.run(&ns);
             throng_shared::services::remove_run_files_if_last(&ns);
             result?;
+            Ok(())
+        }
+        Command::Bench {
+            config,
+            overrides,
+            updates,
+            algorithm,
+            json,
+        } => {
+            let config = Config::load(config.as_deref(), &overrides)?;
+            let algorithms = match algorithm.as_str() {
+                "dqn" => vec![Algorithm::Dqn],
+                "ddpg" => vec![Algorithm::Ddpg],
+                "both" => vec![Algorithm::Dqn, Algorithm::Ddpg],
+                other => anyhow::bail!("--algorithm must be dqn, ddpg or both, not `{other}`"),
+            };
+            for a in algorithms {
+                let mut c = config.clone();
+                c.run.algorithm = a;
+                let result = bench::run(&c, updates);
+                if json {
+                    println!("{}", serde_json::to_string(&result)?);
+                } else {
+                    println!(
+                        "{}: {:.2} ms median per update ({:.2} mean, {:.2} p90) over {} updates; batch {}, {} parameters, {:?} backend; batch → tensors {:.3} ms",
+                        result.algorithm,
+                        result.median_ms,
+                        result.mean_ms,
+                        result.p90_ms,
+                        result.updates,
+                        result.batch,
+                        result.parameters,
+                        c.learner.backend,
+                        result.batch_to_tensors_ms
+                    );
+                }
+            }
             Ok(())
         }
     }

@@ -27,7 +27,7 @@ use std::path::Path;
 
 use serde::Serialize;
 use serde_json::{Map, Value, json};
-use throng_shared::wire::{EpisodeStats, Outcome};
+use throng_shared::wire::{EpisodeStats, EvaluationResult, Outcome};
 
 /// Appends records to `metrics.jsonl`.
 pub struct MetricsWriter {
@@ -40,7 +40,10 @@ impl MetricsWriter {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir)?;
         }
-        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?;
         Ok(Self {
             file: std::io::BufWriter::new(file),
         })
@@ -90,6 +93,25 @@ pub fn episode_record(e: &EpisodeStats) -> Value {
     })
 }
 
+/// The record of one greedy evaluation.
+pub fn eval_record(r: &EvaluationResult) -> Value {
+    json!({
+        "kind": "eval",
+        "updates": r.updates,
+        "weights_version": r.weights_version,
+        "eval/episodes": r.episodes,
+        "eval/pedestrians": r.pedestrians,
+        "eval/success_rate": r.success_rate,
+        "eval/person_collision_rate": r.person_collision_rate,
+        "eval/wall_collision_rate": r.wall_collision_rate,
+        "eval/timeout_rate": r.timeout_rate,
+        "eval/mean_return": r.mean_return,
+        "eval/discomfort": r.discomfort,
+        "eval/q_return_gap": if r.q_return_gap >= 0.0 { json!(r.q_return_gap) } else { Value::Null },
+        "eval/mean_time_to_goal": r.mean_time_to_goal,
+    })
+}
+
 /// Aggregates over the episodes of one report period.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct EpisodeWindow {
@@ -135,14 +157,26 @@ impl EpisodeWindow {
     pub fn fields(&self, into: &mut Map<String, Value>) {
         let n = self.episodes.max(1) as f64;
         into.insert("charts/episodes_in_period".into(), json!(self.episodes));
-        into.insert("charts/success_rate".into(), json!(self.rate(Outcome::Success)));
+        into.insert(
+            "charts/success_rate".into(),
+            json!(self.rate(Outcome::Success)),
+        );
         into.insert(
             "charts/person_collision_rate".into(),
             json!(self.rate(Outcome::PersonCollision) + self.rate(Outcome::StruckFromBehind)),
         );
-        into.insert("charts/struck_from_behind_rate".into(), json!(self.rate(Outcome::StruckFromBehind)));
-        into.insert("charts/wall_collision_rate".into(), json!(self.rate(Outcome::WallCollision)));
-        into.insert("charts/timeout_rate".into(), json!(self.rate(Outcome::Timeout)));
+        into.insert(
+            "charts/struck_from_behind_rate".into(),
+            json!(self.rate(Outcome::StruckFromBehind)),
+        );
+        into.insert(
+            "charts/wall_collision_rate".into(),
+            json!(self.rate(Outcome::WallCollision)),
+        );
+        into.insert(
+            "charts/timeout_rate".into(),
+            json!(self.rate(Outcome::Timeout)),
+        );
         into.insert("charts/mean_return".into(), json!(self.total_return / n));
         into.insert(
             "charts/discomfort".into(),

@@ -125,14 +125,20 @@ mod tests {
         assert_eq!(after.len(), before.len());
         for ((a, b), o) in after.iter().zip(&before).zip(&theta) {
             let expected = b + (tau as f32) * (o - b);
-            assert!((a - expected).abs() <= 1e-6 * (1.0 + expected.abs()), "{a} vs {expected}");
+            assert!(
+                (a - expected).abs() <= 1e-6 * (1.0 + expected.abs()),
+                "{a} vs {expected}"
+            );
         }
     }
 
     #[test]
     fn huber_is_quadratic_inside_and_linear_outside() {
         let device = Device::flex();
-        let td = Tensor::<2>::from_data(TensorData::new(vec![0.5f32, -2.0, 3.0, 0.0], [4, 1]), &device);
+        let td = Tensor::<2>::from_data(
+            TensorData::new(vec![0.5f32, -2.0, 3.0, 0.0], [4, 1]),
+            &device,
+        );
         let loss: Vec<f32> = huber(td, 1.0).into_data().iter::<f32>().collect();
         assert_eq!(loss, vec![0.125, 1.5, 2.5, 0.0]);
     }

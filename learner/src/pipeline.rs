@@ -57,7 +57,14 @@ impl Pipeline {
     /// Starts the pipeline of `config` in `ns`.
     pub fn spawn(config: &Config, ns: &RunNamespace) -> Self {
         let lockstep = config.lockstep.enabled;
-        let depth = if lockstep { 1 } else { config.learner.prefetch.min(services::MAX_REQUESTS_IN_FLIGHT) };
+        let depth = if lockstep {
+            1
+        } else {
+            config
+                .learner
+                .prefetch
+                .min(services::MAX_REQUESTS_IN_FLIGHT)
+        };
         let (tx, batches) = channel::bounded(depth);
         let (demand_tx, demand_rx) = if lockstep {
             let (t, r) = channel::unbounded();
@@ -149,7 +156,9 @@ fn fetch_loop(
                 return Ok(());
             }
             let attempt = Instant::now();
-            let pending = client.send_copy(request).context("sending a sample request")?;
+            let pending = client
+                .send_copy(request)
+                .context("sending a sample request")?;
             let response = loop {
                 if let Some(r) = pending.receive().context("receiving a sample response")? {
                     break Some(r);

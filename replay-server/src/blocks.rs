@@ -45,7 +45,8 @@ impl<T: Clone> BlockVec<T> {
     /// Appends `value`.
     pub fn push(&mut self, value: T) {
         if self.len == self.blocks.len() * self.block_len {
-            self.blocks.push(Arc::new(Vec::with_capacity(self.block_len)));
+            self.blocks
+                .push(Arc::new(Vec::with_capacity(self.block_len)));
         }
         let last = self.blocks.len() - 1;
         Arc::make_mut(&mut self.blocks[last]).push(value);
@@ -124,7 +125,10 @@ mod tests {
         let frozen = v.clone();
         *v.get_mut(1) = 100;
         v.push(10);
-        assert_eq!(frozen.iter().copied().collect::<Vec<_>>(), (0..10).collect::<Vec<_>>());
+        assert_eq!(
+            frozen.iter().copied().collect::<Vec<_>>(),
+            (0..10).collect::<Vec<_>>()
+        );
         assert_eq!(*v.get(1), 100);
         assert_eq!(*v.get(2), 2);
         assert_eq!(v.len(), 11);

@@ -12,6 +12,7 @@ pub mod rate_limiter;
 pub mod server;
 pub mod snapshot;
 pub mod sum_tree;
+pub mod synthetic;
 pub mod table;
 pub mod validate;
 

@@ -9,7 +9,11 @@ use throng_shared::run::RunDir;
 use throng_shared::{Config, RunNamespace};
 
 #[derive(Parser)]
-#[command(name = "replay-server", version, about = "throng's prioritized replay server")]
+#[command(
+    name = "replay-server",
+    version,
+    about = "throng's prioritized replay server"
+)]
 struct Cli {
     /// The run's id (its namespace for services and its directory under runs/).
     #[arg(long)]
@@ -38,6 +42,7 @@ fn main() {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    anyhow::ensure!(cli.actors >= 1, "--actors must be at least 1");
     let mut config = Config::load(cli.config.as_deref(), &cli.overrides)?;
     if let Some(seed) = cli.seed {
         config.run.seed = seed;

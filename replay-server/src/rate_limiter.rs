@@ -29,7 +29,11 @@ pub struct RateLimiter {
 
 impl RateLimiter {
     /// A limiter for inserts of up to `insert_batch` and samples of up to `sample_batch`.
-    pub fn new(config: &ReplayConfig, insert_batch: usize, sample_batch: usize) -> Result<Self, LimiterError> {
+    pub fn new(
+        config: &ReplayConfig,
+        insert_batch: usize,
+        sample_batch: usize,
+    ) -> Result<Self, LimiterError> {
         if let Some((key, problem)) = config.limiter_problem(insert_batch, sample_batch) {
             return Err(LimiterError(format!("`{key}` {problem}")));
         }
@@ -87,7 +91,11 @@ mod tests {
     use super::*;
     use throng_shared::config::Config;
 
-    fn limiter(ratio: f64, min_size: usize, error_buffer: f64) -> Result<RateLimiter, LimiterError> {
+    fn limiter(
+        ratio: f64,
+        min_size: usize,
+        error_buffer: f64,
+    ) -> Result<RateLimiter, LimiterError> {
         let mut config = Config::default().replay;
         config.samples_per_insert = ratio;
         config.min_size = min_size;
@@ -151,7 +159,12 @@ mod tests {
     fn a_deadlocking_configuration_is_refused() {
         let err = limiter(16.0, 1000, 100.0).unwrap_err();
         assert!(err.0.contains("deadlock"), "{err}");
-        assert!(limiter(16.0, 10, 1000.0).unwrap_err().0.contains("min_size"));
+        assert!(
+            limiter(16.0, 10, 1000.0)
+                .unwrap_err()
+                .0
+                .contains("min_size")
+        );
         assert!(limiter(16.0, 1000, 288.0).is_ok());
     }
 }

@@ -24,9 +24,8 @@ use throng_shared::run::RunDir;
 use throng_shared::seed::{Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_SAMPLE_BATCH, RunNamespace};
 use throng_shared::wire::{
-    END_OF_ROUND, PriorityUpdate, RejectReason, ReplayStats, SampleRequest,
-    SampleResponseHeader, SampleStatus, SampledTransition, TRANSITIONS_PER_BATCH, Transition,
-    TransitionBatch,
+    END_OF_ROUND, PriorityUpdate, RejectReason, ReplayStats, SampleRequest, SampleResponseHeader,
+    SampleStatus, SampledTransition, TRANSITIONS_PER_BATCH, Transition, TransitionBatch,
 };
 
 /// Batches ingested per turn of the loop at most, so that sample requests are answered often.
@@ -63,13 +62,19 @@ pub struct ReplayServer {
     run_dir: RunDir,
     last_reject_log: Option<Instant>,
     drift_repairs: u64,
+    /// The actor whose subscriber is read first in the next ingest turn.
+    next_actor: usize,
 }
 
 impl ReplayServer {
     /// A server for a run of `actors` actors, restoring the newest snapshot if there is one.
     pub fn new(config: &Config, actors: u32, run_dir: RunDir) -> Result<Self> {
         let beams = config.laser.beams();
-        let table = Table::new(&config.replay, beams, derive(config.run.seed, Stream::Sampler, &[]));
+        let table = Table::new(
+            &config.replay,
+            beams,
+            derive(config.run.seed, Stream::Sampler, &[]),
+        );
         let limiter = RateLimiter::new(&config.replay, TRANSITIONS_PER_BATCH, config.batch_size())?;
         let mut server = Self {
             validator: Validator::new(config),
@@ -87,6 +92,7 @@ impl ReplayServer {
             run_dir,
             last_reject_log: None,
             drift_repairs: 0,
+            next_actor: 0,
             config: config.clone(),
             actors,
         };
@@ -105,18 +111,21 @@ impl ReplayServer {
                 self.stats = state.stats;
                 self.streams = state.streams;
                 self.priority_messages = state.priority_messages;
-                self.limiter.restore(self.stats.inserted, self.stats.sampled);
+                self.limiter
+                    .restore(self.stats.inserted, self.stats.sampled);
                 tracing::info!(size = self.table.len(), "restored the replay snapshot");
                 Ok(())
             }
             Err(e) => match self.config.replay.on_corrupt_snapshot {
                 throng_shared::config::CorruptSnapshot::StartEmpty => {
-                    tracing::error!("refusing the replay snapshot in {}: {e}; starting empty", dir.display());
+                    tracing::error!(
+                        "refusing the replay snapshot in {}: {e}; starting empty",
+                        dir.display()
+                    );
                     Ok(())
                 }
-                throng_shared::config::CorruptSnapshot::Exit => {
-                    Err(e).with_context(|| format!("refusing the replay snapshot in {}", dir.display()))
-                }
+                throng_shared::config::CorruptSnapshot::Exit => Err(e)
+                    .with_context(|| format!("refusing the replay snapshot in {}", dir.display())),
             },
         }
     }
@@ -144,10 +153,17 @@ impl ReplayServer {
     fn reject(&mut self, reason: RejectReason, count: u64) {
         self.stats.rejected[reason as usize] += count;
         // At most one line a second: a broken actor must not flood the log.
-        if self.last_reject_log.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+        if self
+            .last_reject_log
+            .is_none_or(|t| t.elapsed() >= Duration::from_secs(1))
+        {
             self.last_reject_log = Some(Instant::now());
             let total: u64 = self.stats.rejected.iter().sum();
-            tracing::warn!(reason = reason.name(), total_rejected = total, "rejected transitions");
+            tracing::warn!(
+                reason = reason.name(),
+                total_rejected = total,
+                "rejected transitions"
+            );
         }
     }
 
@@ -216,7 +232,11 @@ impl ReplayServer {
                 return;
             }
             self.round_done.remove(&round);
-            let keys: Vec<(u64, u32)> = self.pending.range((round, 0)..=(round, u32::MAX)).map(|(k, _)| *k).collect();
+            let keys: Vec<(u64, u32)> = self
+                .pending
+                .range((round, 0)..=(round, u32::MAX))
+                .map(|(k, _)| *k)
+                .collect();
             for key in keys {
                 if let Some(batches) = self.pending.remove(&key) {
                     for batch in batches {
@@ -263,7 +283,8 @@ impl ReplayServer {
         let status = if n == 0 || n > MAX_SAMPLE_BATCH {
             SampleStatus::Refused
         } else if self.config.lockstep.enabled
-            && (request.min_round > self.stats.round || self.priority_messages < request.priority_updates_sent)
+            && (request.min_round > self.stats.round
+                || self.priority_messages < request.priority_updates_sent)
         {
             SampleStatus::NotReady
         } else if self.table.len() < self.config.replay.min_size.max(n) {
@@ -276,7 +297,11 @@ impl ReplayServer {
         };
         header.status = status as u32;
         if status == SampleStatus::Ok {
-            let beta = if request.beta >= 0.0 { request.beta } else { self.beta() };
+            let beta = if request.beta >= 0.0 {
+                request.beta
+            } else {
+                self.beta()
+            };
             self.table.sample(n, beta, &mut self.sampled_batch);
             self.limiter.sampled(n);
             header.beta = beta;
@@ -301,11 +326,17 @@ impl ReplayServer {
     pub fn run(mut self, ns: &RunNamespace) -> Result<ReplayStats> {
         let node = ns.node("replay-server")?;
         let _janitor = Janitor::spawn(ns, "replay-janitor", Duration::from_millis(100));
-        let transitions = services::open_transitions(&node, ns, &self.config)?;
-        let subscriber = transitions
-            .subscriber_builder()
-            .buffer_size(self.config.services.transitions_buffer)
-            .create()
+        let transitions = (0..self.actors)
+            .map(|a| services::open_transitions(&node, ns, &self.config, a))
+            .collect::<Result<Vec<_>, _>>()?;
+        let subscribers = transitions
+            .iter()
+            .map(|t| {
+                t.subscriber_builder()
+                    .buffer_size(self.config.services.transitions_buffer)
+                    .create()
+            })
+            .collect::<Result<Vec<_>, _>>()
             .context("subscribing to transitions")?;
         let sample_service = services::open_sample(&node, ns, &self.config)?;
         let server = sample_service
@@ -336,7 +367,7 @@ impl ReplayServer {
             let mut worked = self.drain_priorities(&priorities)?;
             worked |= self.serve(&server)?;
             let held_back = !self.limiter.can_insert(TRANSITIONS_PER_BATCH);
-            worked |= self.ingest(&subscriber)?;
+            worked |= self.ingest(&subscribers)?;
             let now = Instant::now();
             if held_back {
                 self.stats.insert_wait += (now - turn).as_secs_f64();
@@ -349,7 +380,13 @@ impl ReplayServer {
             if now - last_log >= Duration::from_secs(10) {
                 last_log = now;
                 let s = self.stats();
-                tracing::info!(size = s.size, inserted = s.inserted, sampled = s.sampled, lost = s.lost, "progress");
+                tracing::info!(
+                    size = s.size,
+                    inserted = s.inserted,
+                    sampled = s.sampled,
+                    lost = s.lost,
+                    "progress"
+                );
             }
             if self.config.replay.snapshot
                 && self.config.replay.snapshot_interval > 0.0
@@ -366,7 +403,7 @@ impl ReplayServer {
         }
         // Whatever is still buffered is taken in before the final snapshot, so that nothing the
         // actors managed to send is lost at a clean shutdown.
-        while self.drain_transitions(&subscriber)? {}
+        while self.drain_transitions(&subscribers)? {}
         let stats = self.stats();
         if self.config.replay.snapshot {
             writer.wait();
@@ -376,15 +413,30 @@ impl ReplayServer {
         self.run_dir
             .write_report("replay-server", &stats)
             .context("writing the replay report")?;
-        tracing::info!(size = stats.size, received = stats.received, inserted = stats.inserted, lost = stats.lost, "replay server done");
+        tracing::info!(
+            size = stats.size,
+            received = stats.received,
+            inserted = stats.inserted,
+            lost = stats.lost,
+            "replay server done"
+        );
         Ok(stats)
     }
 
     fn snapshot_state(&self) -> SnapshotState {
-        SnapshotState::capture(&self.table, &self.config, self.stats(), &self.streams, self.priority_messages)
+        SnapshotState::capture(
+            &self.table,
+            &self.config,
+            self.stats(),
+            &self.streams,
+            self.priority_messages,
+        )
     }
 
-    fn drain_priorities(&mut self, subscriber: &Subscriber<Ipc, [PriorityUpdate], ()>) -> Result<bool> {
+    fn drain_priorities(
+        &mut self,
+        subscriber: &Subscriber<Ipc, [PriorityUpdate], ()>,
+    ) -> Result<bool> {
         let mut worked = false;
         while let Some(sample) = subscriber.receive().context("receiving priorities")? {
             self.apply_priorities(sample.payload());
@@ -403,11 +455,17 @@ impl ReplayServer {
             let request = *active.payload();
             let started = Instant::now();
             let header = self.decide(&request);
-            let n = if header.status == SampleStatus::Ok as u32 { request.batch_size as usize } else { 0 };
+            let n = if header.status == SampleStatus::Ok as u32 {
+                request.batch_size as usize
+            } else {
+                0
+            };
             if header.status == SampleStatus::RateLimited as u32 {
                 self.stats.sample_wait += started.elapsed().as_secs_f64();
             }
-            let mut response = active.loan_slice_uninit(n).context("loaning a sample response")?;
+            let mut response = active
+                .loan_slice_uninit(n)
+                .context("loaning a sample response")?;
             *response.user_header_mut() = header;
             let response = response.write_from_fn(|i| self.sampled(i));
             response.send().context("sending a sample response")?;
@@ -415,29 +473,44 @@ impl ReplayServer {
         Ok(worked)
     }
 
-    fn ingest(&mut self, subscriber: &Subscriber<Ipc, TransitionBatch, ()>) -> Result<bool> {
-        let mut worked = false;
-        for _ in 0..BATCHES_PER_TURN {
-            if !self.limiter.can_insert(TRANSITIONS_PER_BATCH) {
-                break;
-            }
-            match subscriber.receive().context("receiving transitions")? {
+    /// Takes in up to [`BATCHES_PER_TURN`] batches while the limiter allows, one actor after
+    /// the other, so that every actor gets its share when ingest is held back.
+    fn ingest(&mut self, subscribers: &[Subscriber<Ipc, TransitionBatch, ()>]) -> Result<bool> {
+        let n = subscribers.len();
+        let mut taken = 0;
+        let mut idle = 0;
+        // Visit the actors in turn, from the one after the last served, until every one was
+        // found empty in a row, the turn's budget is spent or the limiter says stop.
+        while idle < n && taken < BATCHES_PER_TURN && self.limiter.can_insert(TRANSITIONS_PER_BATCH)
+        {
+            let actor = self.next_actor;
+            self.next_actor = (actor + 1) % n;
+            match subscribers[actor]
+                .receive()
+                .context("receiving transitions")?
+            {
                 Some(sample) => {
                     self.receive_batch(sample.payload());
-                    worked = true;
+                    taken += 1;
+                    idle = 0;
                 }
-                None => break,
+                None => idle += 1,
             }
         }
-        Ok(worked)
+        Ok(taken > 0)
     }
 
     /// Takes in every buffered batch regardless of the limiter; returns whether there was any.
-    fn drain_transitions(&mut self, subscriber: &Subscriber<Ipc, TransitionBatch, ()>) -> Result<bool> {
+    fn drain_transitions(
+        &mut self,
+        subscribers: &[Subscriber<Ipc, TransitionBatch, ()>],
+    ) -> Result<bool> {
         let mut any = false;
-        while let Some(sample) = subscriber.receive().context("receiving transitions")? {
-            self.receive_batch(sample.payload());
-            any = true;
+        for subscriber in subscribers {
+            while let Some(sample) = subscriber.receive().context("receiving transitions")? {
+                self.receive_batch(sample.payload());
+                any = true;
+            }
         }
         Ok(any)
     }

@@ -211,12 +211,17 @@ pub fn save(dir: &Path, state: &SnapshotState) -> Result<u64, SnapshotError> {
         len: 0,
     };
     out.inner.write_all(&[0u8; HEADER]).map_err(io(&tmp))?;
-    bincode::serde::encode_into_std_write(state, &mut out, codec()).map_err(|e| SnapshotError::Codec {
-        path: tmp.clone(),
-        message: e.to_string(),
+    bincode::serde::encode_into_std_write(state, &mut out, codec()).map_err(|e| {
+        SnapshotError::Codec {
+            path: tmp.clone(),
+            message: e.to_string(),
+        }
     })?;
     let (len, sum) = (out.len, out.checksum.finish());
-    let mut file = out.inner.into_inner().map_err(|e| io(&tmp)(e.into_error()))?;
+    let mut file = out
+        .inner
+        .into_inner()
+        .map_err(|e| io(&tmp)(e.into_error()))?;
     let mut header = [0u8; HEADER];
     header[..8].copy_from_slice(MAGIC);
     header[8..12].copy_from_slice(&FORMAT.to_le_bytes());
@@ -228,7 +233,8 @@ pub fn save(dir: &Path, state: &SnapshotState) -> Result<u64, SnapshotError> {
     drop(file);
     let data = dir.join(DATA);
     std::fs::rename(&tmp, &data).map_err(io(&data))?;
-    throng_shared::run::write_atomic(&done, format!("{sum:#018x}\n").as_bytes()).map_err(io(&done))?;
+    throng_shared::run::write_atomic(&done, format!("{sum:#018x}\n").as_bytes())
+        .map_err(io(&done))?;
     Ok(len + HEADER as u64)
 }
 
@@ -245,12 +251,17 @@ pub fn load(dir: &Path, config: &Config) -> Result<Option<Restored>, SnapshotErr
     }
     let file = File::open(&data).map_err(io(&data))?;
     let mut reader = BufReader::with_capacity(1 << 20, file);
-    reader.seek(SeekFrom::Start(HEADER as u64)).map_err(io(&data))?;
+    reader
+        .seek(SeekFrom::Start(HEADER as u64))
+        .map_err(io(&data))?;
     let mut payload = reader.take(len);
-    let state: SnapshotVecs = bincode::serde::decode_from_std_read(&mut payload, codec()).map_err(|e| SnapshotError::Codec {
-        path: data.clone(),
-        message: e.to_string(),
-    })?;
+    let state: SnapshotVecs =
+        bincode::serde::decode_from_std_read(&mut payload, codec()).map_err(|e| {
+            SnapshotError::Codec {
+                path: data.clone(),
+                message: e.to_string(),
+            }
+        })?;
     let wanted = Fingerprint::of(config);
     if state.fingerprint != wanted {
         return Err(SnapshotError::Incompatible {
@@ -287,7 +298,9 @@ fn verify(path: &Path) -> Result<(u64, u64), SnapshotError> {
         u64::from_le_bytes(b)
     };
     if &header[..8] != MAGIC || word(8..12) != u64::from(FORMAT) {
-        return Err(SnapshotError::NotASnapshot { path: path.to_path_buf() });
+        return Err(SnapshotError::NotASnapshot {
+            path: path.to_path_buf(),
+        });
     }
     let (len, expected) = (word(16..24), word(24..32));
     if size - HEADER as u64 != len {
@@ -360,7 +373,9 @@ impl SnapshotWriter {
     fn collect(&mut self) {
         if let Some(handle) = self.running.take() {
             match handle.join() {
-                Ok(Ok(bytes)) => tracing::info!(bytes, dir = %self.dir.display(), "replay snapshot written"),
+                Ok(Ok(bytes)) => {
+                    tracing::info!(bytes, dir = %self.dir.display(), "replay snapshot written")
+                }
                 Ok(Err(e)) => tracing::error!("replay snapshot failed: {e}"),
                 Err(_) => tracing::error!("the replay snapshot thread panicked"),
             }
@@ -371,11 +386,16 @@ impl SnapshotWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::table::tests::Stream;
+    use crate::synthetic::SyntheticStream as Stream;
 
     fn setup(capacity: usize) -> (Config, PathBuf) {
-        let config = Config::from_toml(&format!("[replay]\ncapacity = {capacity}\nmin_size = 64\n"), "t").unwrap();
-        let dir = std::env::temp_dir().join(format!("throng-snapshot-{}-{capacity}", std::process::id()));
+        let config = Config::from_toml(
+            &format!("[replay]\ncapacity = {capacity}\nmin_size = 64\n"),
+            "t",
+        )
+        .unwrap();
+        let dir =
+            std::env::temp_dir().join(format!("throng-snapshot-{}-{capacity}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         (config, dir)
     }
@@ -385,7 +405,7 @@ mod tests {
         let mut stream = Stream::new(3, 360);
         let mut keys = Vec::new();
         for i in 0..n {
-            keys.push(table.insert(&stream.next()));
+            keys.push(table.insert(&stream.next_transition()));
             if i % 3 == 0 {
                 table.update_priority(keys[i / 2], (i % 17) as f32 * 0.3);
             }
@@ -399,8 +419,19 @@ mod tests {
             lost: 4,
             ..ReplayStats::default()
         };
-        let streams = HashMap::from([(0, ActorStream { incarnation: 9, next_sequence: 5, accounted: 160 })]);
-        save(dir, &SnapshotState::capture(table, config, stats, &streams, 77)).unwrap();
+        let streams = HashMap::from([(
+            0,
+            ActorStream {
+                incarnation: 9,
+                next_sequence: 5,
+                accounted: 160,
+            },
+        )]);
+        save(
+            dir,
+            &SnapshotState::capture(table, config, stats, &streams, 77),
+        )
+        .unwrap();
         stats
     }
 
@@ -417,7 +448,10 @@ mod tests {
         assert_eq!(t.len(), table.len());
         assert_eq!(t.counters(), table.counters());
         assert_eq!(t.live_scans(), table.live_scans());
-        let (mut a, mut b) = (throng_shared::wire::Transition::ZERO, throng_shared::wire::Transition::ZERO);
+        let (mut a, mut b) = (
+            throng_shared::wire::Transition::ZERO,
+            throng_shared::wire::Transition::ZERO,
+        );
         for i in 0..t.len() {
             table.fill(i, &mut a);
             t.fill(i, &mut b);

@@ -167,13 +167,21 @@ mod tests {
         let mut values = vec![0.0; 1000];
         for _ in 0..20_000 {
             let i = rng.below(1000) as usize;
-            let v = if rng.chance(0.1) { 0.0 } else { rng.range(0.0, 5.0) };
+            let v = if rng.chance(0.1) {
+                0.0
+            } else {
+                rng.range(0.0, 5.0)
+            };
             tree.set(i, v);
             values[i] = v;
         }
         let sum: f64 = values.iter().sum();
         assert!((tree.total() - sum).abs() < 1e-9 * sum);
-        let min = values.iter().copied().filter(|&v| v > 0.0).fold(f64::INFINITY, f64::min);
+        let min = values
+            .iter()
+            .copied()
+            .filter(|&v| v > 0.0)
+            .fold(f64::INFINITY, f64::min);
         assert_eq!(tree.min(), min);
         assert!(!tree.repair_drift(1e-9), "no drift from recomputed nodes");
     }

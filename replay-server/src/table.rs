@@ -110,7 +110,9 @@ impl ScanStore {
         }
         let entry = match self.free.pop() {
             Some(entry) => {
-                self.data.slice_mut(entry as usize * self.beams, self.beams).copy_from_slice(ranges);
+                self.data
+                    .slice_mut(entry as usize * self.beams, self.beams)
+                    .copy_from_slice(ranges);
                 *self.ids.get_mut(entry as usize) = id;
                 entry
             }
@@ -218,7 +220,11 @@ impl Table {
             slots: BlockVec::new(SLOTS_PER_BLOCK),
             cursor: 0,
             scans: ScanStore::new(beams),
-            tree: SumTree::new(if config.table == TableKind::Prioritized { config.capacity } else { 1 }),
+            tree: SumTree::new(if config.table == TableKind::Prioritized {
+                config.capacity
+            } else {
+                1
+            }),
             max_priority: 1.0,
             rng: Rng::new(seed),
             counters: TableCounters::default(),
@@ -258,7 +264,12 @@ impl Table {
     /// Stores a (validated) transition, evicting the oldest when full; returns its key.
     pub fn insert(&mut self, t: &Transition) -> u64 {
         let mut scans = [0u32; SCAN_REFS];
-        let frames = t.obs.scans.iter().zip(&t.obs.scan_ids).chain(t.next_obs.scans.iter().zip(&t.next_obs.scan_ids));
+        let frames = t
+            .obs
+            .scans
+            .iter()
+            .zip(&t.obs.scan_ids)
+            .chain(t.next_obs.scans.iter().zip(&t.next_obs.scan_ids));
         for (entry, (ranges, &id)) in scans.iter_mut().zip(frames) {
             *entry = self.scans.acquire(id, &ranges[..self.beams]);
         }
@@ -323,7 +334,8 @@ impl Table {
                 let min = self.tree.min();
                 let segment = total / n as f64;
                 for j in 0..n {
-                    let mass = ((j as f64 + self.rng.uniform()) * segment).min(total * (1.0 - 1e-15));
+                    let mass =
+                        ((j as f64 + self.rng.uniform()) * segment).min(total * (1.0 - 1e-15));
                     let slot = self.tree.find(mass).min(size - 1);
                     let p = self.tree.get(slot);
                     out.push(Sampled {
@@ -369,7 +381,10 @@ impl Table {
     /// Returns false, changing nothing, when the key is stale.
     pub fn update_priority(&mut self, key: u64, priority: f32) -> bool {
         let (slot, generation) = split_key(key);
-        if slot >= self.len() || self.slots.get(slot).generation != generation || !priority.is_finite() {
+        if slot >= self.len()
+            || self.slots.get(slot).generation != generation
+            || !priority.is_finite()
+        {
             self.counters.stale_updates += 1;
             return false;
         }
@@ -511,72 +526,11 @@ fn split_key(key: u64) -> (usize, u32) {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
     use throng_shared::config::Config;
-    use throng_shared::wire::{NO_PRIORITY, Observation};
 
-    /// A stream of transitions as an actor produces them: consecutive observations share scans.
-    pub(crate) struct Stream {
-        scans: Vec<[u16; MAX_BEAMS]>,
-        step: u64,
-        beams: usize,
-        seed: u64,
-    }
-
-    impl Stream {
-        pub(crate) fn new(seed: u64, beams: usize) -> Self {
-            Self {
-                scans: Vec::new(),
-                step: 0,
-                beams,
-                seed,
-            }
-        }
-
-        fn scan(&mut self, step: u64) -> ([u16; MAX_BEAMS], u64) {
-            while self.scans.len() as u64 <= step {
-                let mut rng = Rng::new(self.seed ^ (self.scans.len() as u64) << 20);
-                let mut s = [0u16; MAX_BEAMS];
-                for r in &mut s[..self.beams] {
-                    *r = rng.below(10_001) as u16;
-                }
-                self.scans.push(s);
-            }
-            (self.scans[step as usize], throng_shared::seed::mix64(self.seed.wrapping_mul(31) ^ step))
-        }
-
-        fn obs(&mut self, newest: u64) -> Observation {
-            let mut obs = Observation {
-                scans: [[0; MAX_BEAMS]; FRAMES],
-                scan_ids: [0; FRAMES],
-                state: [newest as f32; STATE_DIM],
-            };
-            for f in 0..FRAMES {
-                let step = (newest + f as u64).saturating_sub(FRAMES as u64 - 1);
-                let (s, id) = self.scan(step);
-                obs.scans[f] = s;
-                obs.scan_ids[f] = id;
-            }
-            obs
-        }
-
-        /// The next 3-step transition.
-        pub(crate) fn next(&mut self) -> Transition {
-            let t = self.step;
-            self.step += 1;
-            Transition {
-                obs: self.obs(t),
-                next_obs: self.obs(t + 3),
-                action: [0.0; ACTION_DIM],
-                action_index: (t % 18) as u32,
-                reward: t as f32,
-                discount: 0.97,
-                priority: NO_PRIORITY,
-                steps: 3,
-            }
-        }
-    }
+    use crate::synthetic::SyntheticStream as Stream;
 
     fn table(capacity: usize, kind: &str) -> Table {
         let config = Config::from_toml(
@@ -588,14 +542,14 @@ pub(crate) mod tests {
     }
 
     fn blank() -> Transition {
-        Stream::new(0, 360).next()
+        Stream::new(0, 360).next_transition()
     }
 
     #[test]
     fn an_inserted_transition_reads_back_identically() {
         let mut t = table(100, "prioritized");
         let mut stream = Stream::new(1, 360);
-        let originals: Vec<Transition> = (0..50).map(|_| stream.next()).collect();
+        let originals: Vec<Transition> = (0..50).map(|_| stream.next_transition()).collect();
         for o in &originals {
             t.insert(o);
         }
@@ -613,7 +567,7 @@ pub(crate) mod tests {
         let mut t = table(1000, "prioritized");
         let mut stream = Stream::new(2, 360);
         for _ in 0..1000 {
-            t.insert(&stream.next());
+            t.insert(&stream.next_transition());
         }
         // 1000 transitions over steps 0..1003: each scan is stored once.
         assert_eq!(t.live_scans(), 1003);
@@ -624,7 +578,7 @@ pub(crate) mod tests {
         let mut t = table(100, "uniform");
         let mut stream = Stream::new(3, 360);
         for _ in 0..357 {
-            t.insert(&stream.next());
+            t.insert(&stream.next_transition());
         }
         assert_eq!(t.len(), 100);
         assert_eq!(t.counters().evicted, 257);
@@ -639,9 +593,9 @@ pub(crate) mod tests {
     fn a_stale_key_update_changes_nothing() {
         let mut t = table(10, "prioritized");
         let mut stream = Stream::new(4, 360);
-        let first = t.insert(&stream.next());
+        let first = t.insert(&stream.next_transition());
         for _ in 0..10 {
-            t.insert(&stream.next());
+            t.insert(&stream.next_transition());
         }
         // Slot 0 now holds another transition; the old key must not touch it.
         let before = t.priority(0);
@@ -660,14 +614,17 @@ pub(crate) mod tests {
         let mut stream = Stream::new(5, 360);
         let mut keys = Vec::new();
         for _ in 0..n {
-            keys.push(t.insert(&stream.next()));
+            keys.push(t.insert(&stream.next_transition()));
         }
         let priorities: Vec<f32> = (0..n).map(|i| 0.1 + (i % 7) as f32 * 0.6).collect();
         for (k, &p) in keys.iter().zip(&priorities) {
             t.update_priority(*k, p);
         }
         let alpha = 0.6;
-        let mass: Vec<f64> = priorities.iter().map(|&p| (f64::from(p) + 1e-6).powf(alpha)).collect();
+        let mass: Vec<f64> = priorities
+            .iter()
+            .map(|&p| (f64::from(p) + 1e-6).powf(alpha))
+            .collect();
         let total: f64 = mass.iter().sum();
         let mut counts = vec![0u64; n];
         let mut out = Vec::new();
@@ -695,14 +652,19 @@ pub(crate) mod tests {
     fn importance_weights_equal_the_formula() {
         let mut t = table(8, "prioritized");
         let mut stream = Stream::new(6, 360);
-        let keys: Vec<u64> = (0..8).map(|_| t.insert(&stream.next())).collect();
+        let keys: Vec<u64> = (0..8)
+            .map(|_| t.insert(&stream.next_transition()))
+            .collect();
         let priorities = [0.5f32, 1.0, 2.0, 4.0, 0.25, 3.0, 1.5, 0.75];
         for (k, &p) in keys.iter().zip(&priorities) {
             t.update_priority(*k, p);
         }
         let alpha = 0.6;
         let beta = 0.7;
-        let p: Vec<f64> = priorities.iter().map(|&x| (f64::from(x) + 1e-6).powf(alpha)).collect();
+        let p: Vec<f64> = priorities
+            .iter()
+            .map(|&x| (f64::from(x) + 1e-6).powf(alpha))
+            .collect();
         let total: f64 = p.iter().sum();
         let n = 8.0;
         let max_w = (n * p.iter().copied().fold(f64::INFINITY, f64::min) / total).powf(-beta);
@@ -710,7 +672,11 @@ pub(crate) mod tests {
         t.sample(64, beta, &mut out);
         for s in &out {
             let expected = (n * p[s.slot] / total).powf(-beta) / max_w;
-            assert!((f64::from(s.weight) - expected).abs() < 1e-5, "{} vs {expected}", s.weight);
+            assert!(
+                (f64::from(s.weight) - expected).abs() < 1e-5,
+                "{} vs {expected}",
+                s.weight
+            );
         }
     }
 
@@ -718,11 +684,11 @@ pub(crate) mod tests {
     fn new_transitions_take_the_actors_priority_or_the_maximum() {
         let mut t = table(8, "prioritized");
         let mut stream = Stream::new(8, 360);
-        let mut with = stream.next();
+        let mut with = stream.next_transition();
         with.priority = 3.0;
         t.insert(&with);
         assert!((t.priority(0) - (3.0f64 + 1e-6).powf(0.6)).abs() < 1e-9);
-        t.insert(&stream.next()); // NO_PRIORITY: the maximum so far
+        t.insert(&stream.next_transition()); // NO_PRIORITY: the maximum so far
         assert_eq!(t.priority(1), t.priority(0));
     }
 
@@ -732,7 +698,7 @@ pub(crate) mod tests {
         let mut t = Table::new(&config.replay, 360, 9);
         let mut stream = Stream::new(9, 360);
         for _ in 0..500 {
-            t.insert(&stream.next());
+            t.insert(&stream.next_transition());
         }
         let thawed = Table::thaw(&config.replay, 360, t.freeze());
         let mut a = blank();
@@ -747,7 +713,7 @@ pub(crate) mod tests {
         assert_eq!(thawed.counters(), t.counters());
         // And both continue identically.
         let (mut t2, mut th2) = (t.clone(), thawed);
-        let next = stream.next();
+        let next = stream.next_transition();
         assert_eq!(t2.insert(&next), th2.insert(&next));
         let (mut x, mut y) = (Vec::new(), Vec::new());
         t2.sample(16, 0.5, &mut x);

@@ -47,7 +47,10 @@ impl Validator {
 
     /// Whether `t` may be stored.
     pub fn check(&self, t: &Transition) -> Result<(), RejectReason> {
-        let floats = t.obs.state.iter()
+        let floats = t
+            .obs
+            .state
+            .iter()
             .chain(&t.next_obs.state)
             .chain(&t.action)
             .chain([&t.reward, &t.discount, &t.priority]);
@@ -66,7 +69,9 @@ impl Validator {
             Algorithm::Dqn => t.action_index < self.discrete_actions,
             Algorithm::Ddpg => {
                 t.action_index == NO_ACTION_INDEX
-                    && t.action[..self.action_dim].iter().all(|a| a.abs() <= 1.0 + 1e-6)
+                    && t.action[..self.action_dim]
+                        .iter()
+                        .all(|a| a.abs() <= 1.0 + 1e-6)
                     && t.action[self.action_dim..].iter().all(|&a| a == 0.0)
             }
         };

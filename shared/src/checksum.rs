@@ -11,7 +11,9 @@ use crate::seed::mix64;
 const START: u64 = 0x243f_6a88_85a3_08d3;
 
 fn fold(h: u64, word: u64) -> u64 {
-    (h ^ word).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(29)
+    (h ^ word)
+        .wrapping_mul(0x0000_0100_0000_01b3)
+        .rotate_left(29)
 }
 
 /// A checksum being computed over data fed in pieces of any size.
@@ -85,7 +87,10 @@ pub fn checksum_f32(values: &[f32]) -> u64 {
     let mut h = START;
     let mut pairs = values.chunks_exact(2);
     for pair in &mut pairs {
-        h = fold(h, u64::from(pair[0].to_bits()) | (u64::from(pair[1].to_bits()) << 32));
+        h = fold(
+            h,
+            u64::from(pair[0].to_bits()) | (u64::from(pair[1].to_bits()) << 32),
+        );
     }
     if let [last] = pairs.remainder() {
         h = fold(h, u64::from(last.to_bits()));

@@ -387,21 +387,31 @@ impl ReplayConfig {
     /// while d − b ≥ ρm − e (d = inserted·ρ − sampled): both are blocked at once exactly when
     /// the window 2e is narrower than nρ + b.
     /// The answer names the key at fault.
-    pub fn limiter_problem(&self, insert_batch: usize, sample_batch: usize) -> Option<(&'static str, String)> {
+    pub fn limiter_problem(
+        &self,
+        insert_batch: usize,
+        sample_batch: usize,
+    ) -> Option<(&'static str, String)> {
         if self.min_size < sample_batch {
-            return Some(("replay.min_size", format!(
-                "min_size {} is below the batch size {sample_batch}: the first samples could never be drawn",
-                self.min_size
-            )));
+            return Some((
+                "replay.min_size",
+                format!(
+                    "min_size {} is below the batch size {sample_batch}: the first samples could never be drawn",
+                    self.min_size
+                ),
+            ));
         }
         let needed = insert_batch as f64 * self.samples_per_insert + sample_batch as f64;
         if self.samples_per_insert > 0.0 && 2.0 * self.error_buffer < needed {
-            return Some(("replay.error_buffer", format!(
-                "is {}: with samples_per_insert {}, inserts of {insert_batch} and samples of {sample_batch} it must be at least {} or inserts and samples deadlock",
-                self.error_buffer,
-                self.samples_per_insert,
-                needed / 2.0
-            )));
+            return Some((
+                "replay.error_buffer",
+                format!(
+                    "is {}: with samples_per_insert {}, inserts of {insert_batch} and samples of {sample_batch} it must be at least {} or inserts and samples deadlock",
+                    self.error_buffer,
+                    self.samples_per_insert,
+                    needed / 2.0
+                ),
+            ));
         }
         None
     }
@@ -490,27 +500,34 @@ impl Config {
 
     /// Parses one TOML document laid over the defaults.
     pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
-        Self::from_layers(vec![(parse_table(text, origin)?, origin.to_string())], origin)
+        Self::from_layers(
+            vec![(parse_table(text, origin)?, origin.to_string())],
+            origin,
+        )
     }
 
-    fn from_layers(layers: Vec<(toml::Table, String)>, origin: &str) -> Result<Config, ConfigError> {
+    fn from_layers(
+        layers: Vec<(toml::Table, String)>,
+        origin: &str,
+    ) -> Result<Config, ConfigError> {
         let mut merged = parse_table(DEFAULT_TOML, "default.toml")?;
         for (layer, layer_origin) in layers {
             check_keys(&layer, &merged, "", &layer_origin)?;
             merge(&mut merged, layer);
         }
-        let config: Config = serde_path_to_error::deserialize(merged).map_err(|e| {
-            ConfigError::Key {
+        let config: Config =
+            serde_path_to_error::deserialize(merged).map_err(|e| ConfigError::Key {
                 origin: origin.to_string(),
                 key: e.path().to_string(),
                 message: e.into_inner().to_string(),
-            }
-        })?;
-        config.validate().map_err(|(key, message)| ConfigError::Invalid {
-            origin: origin.to_string(),
-            key,
-            message,
-        })?;
+            })?;
+        config
+            .validate()
+            .map_err(|(key, message)| ConfigError::Invalid {
+                origin: origin.to_string(),
+                key,
+                message,
+            })?;
         Ok(config)
     }
 
@@ -677,7 +694,11 @@ impl Config {
             "must be at least 1",
         );
         c.positive("pedestrians.interaction_range", p.interaction_range);
-        c.require("pedestrians.substeps", p.substeps >= 1, "must be at least 1");
+        c.require(
+            "pedestrians.substeps",
+            p.substeps >= 1,
+            "must be at least 1",
+        );
         c.positive("pedestrians.goal_tolerance", p.goal_tolerance);
 
         let r = &self.robot;
@@ -773,8 +794,16 @@ impl Config {
         );
         let mut length = l.beams();
         for (i, (&k, &s)) in n.conv_kernels.iter().zip(&n.conv_strides).enumerate() {
-            c.require(&format!("network.conv_kernels[{i}]"), k >= 1, "must be at least 1");
-            c.require(&format!("network.conv_strides[{i}]"), s >= 1, "must be at least 1");
+            c.require(
+                &format!("network.conv_kernels[{i}]"),
+                k >= 1,
+                "must be at least 1",
+            );
+            c.require(
+                &format!("network.conv_strides[{i}]"),
+                s >= 1,
+                "must be at least 1",
+            );
             if k > length || s == 0 {
                 c.require(
                     &format!("network.conv_kernels[{i}]"),
@@ -786,14 +815,26 @@ impl Config {
             length = (length - k) / s + 1;
         }
         for (i, &h) in n.hidden.iter().enumerate() {
-            c.require(&format!("network.hidden[{i}]"), h >= 1, "must be at least 1");
+            c.require(
+                &format!("network.hidden[{i}]"),
+                h >= 1,
+                "must be at least 1",
+            );
         }
         for (i, &ch) in n.conv_channels.iter().enumerate() {
-            c.require(&format!("network.conv_channels[{i}]"), ch >= 1, "must be at least 1");
+            c.require(
+                &format!("network.conv_channels[{i}]"),
+                ch >= 1,
+                "must be at least 1",
+            );
         }
 
         let d = &self.dqn;
-        c.require("dqn.gamma", (0.0..=1.0).contains(&d.gamma), "must be in [0, 1]");
+        c.require(
+            "dqn.gamma",
+            (0.0..=1.0).contains(&d.gamma),
+            "must be in [0, 1]",
+        );
         c.require("dqn.n_step", d.n_step >= 1, "must be at least 1");
         c.positive("dqn.learning_rate", d.learning_rate);
         c.require("dqn.batch_size", d.batch_size >= 1, "must be at least 1");
@@ -805,7 +846,11 @@ impl Config {
             "must be at least 1",
         );
         let x = &self.exploration;
-        c.require("exploration.base", (0.0..=1.0).contains(&x.base), "must be in [0, 1]");
+        c.require(
+            "exploration.base",
+            (0.0..=1.0).contains(&x.base),
+            "must be in [0, 1]",
+        );
         c.non_negative("exploration.alpha", x.alpha);
         c.require(
             "exploration.linear_start",
@@ -818,7 +863,11 @@ impl Config {
             "must be in [0, 1]",
         );
         let g = &self.ddpg;
-        c.require("ddpg.gamma", (0.0..=1.0).contains(&g.gamma), "must be in [0, 1]");
+        c.require(
+            "ddpg.gamma",
+            (0.0..=1.0).contains(&g.gamma),
+            "must be in [0, 1]",
+        );
         c.require("ddpg.n_step", g.n_step >= 1, "must be at least 1");
         c.positive("ddpg.actor_learning_rate", g.actor_learning_rate);
         c.positive("ddpg.critic_learning_rate", g.critic_learning_rate);
@@ -894,7 +943,11 @@ impl Config {
             sv.transitions_buffer >= 1,
             "must be at least 1",
         );
-        c.require("services.max_actors", sv.max_actors >= 1, "must be at least 1");
+        c.require(
+            "services.max_actors",
+            sv.max_actors >= 1,
+            "must be at least 1",
+        );
         c.positive("services.send_timeout", sv.send_timeout);
 
         let lk = &self.lockstep;
@@ -949,10 +1002,11 @@ impl Checker {
 }
 
 fn parse_table(text: &str, origin: &str) -> Result<toml::Table, ConfigError> {
-    text.parse::<toml::Table>().map_err(|e| ConfigError::Syntax {
-        origin: origin.to_string(),
-        message: e.to_string(),
-    })
+    text.parse::<toml::Table>()
+        .map_err(|e| ConfigError::Syntax {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })
 }
 
 /// Turns `a.b.c=value` into the table `{a = {b = {c = value}}}`.
@@ -1045,7 +1099,10 @@ mod tests {
         assert_eq!(config.laser.beams(), 360);
         assert_eq!(config.discrete_actions(), 18);
         // The serialized form reads back to the same configuration.
-        assert_eq!(Config::from_toml(&config.to_toml(), "roundtrip").unwrap(), config);
+        assert_eq!(
+            Config::from_toml(&config.to_toml(), "roundtrip").unwrap(),
+            config
+        );
     }
 
     #[test]
@@ -1093,7 +1150,10 @@ mod tests {
             "user.toml",
         )
         .unwrap_err();
-        assert!(err.to_string().contains("curriculum.stages[0].pedestrians"), "{err}");
+        assert!(
+            err.to_string().contains("curriculum.stages[0].pedestrians"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -1103,7 +1163,10 @@ mod tests {
                 "[scenario]\npedestrians = 200\n[scenario.hallway]\nlength = 5.0\nwidth = 2.0\ngoal_distance_min = 1.0\ngoal_distance_max = 2.0\nlateral_offset_max = 0.2\nstart_margin = 1.0\n",
                 "scenario.pedestrians",
             ),
-            ("[scenario.hallway]\nwidth = -4.0\n", "scenario.hallway.width"),
+            (
+                "[scenario.hallway]\nwidth = -4.0\n",
+                "scenario.hallway.width",
+            ),
             ("[laser]\nfov_deg = 400.0\n", "laser.fov_deg"),
             ("[pedestrians]\nfov_deg = 361.0\n", "pedestrians.fov_deg"),
             ("[laser]\nresolution_deg = 0.5\n", "laser.resolution_deg"),
@@ -1131,8 +1194,8 @@ mod tests {
 
     #[test]
     fn overrides_are_laid_over_the_file() {
-        let config = Config::load(None, &["replay.capacity=5000".into(), "run.seed=9".into()])
-            .unwrap();
+        let config =
+            Config::load(None, &["replay.capacity=5000".into(), "run.seed=9".into()]).unwrap();
         assert_eq!(config.replay.capacity, 5000);
         assert_eq!(config.run.seed, 9);
         let err = Config::load(None, &["replay.capacty=5".into()]).unwrap_err();
@@ -1142,6 +1205,9 @@ mod tests {
     #[test]
     fn a_missing_file_is_named() {
         let err = Config::load(Some(Path::new("/nonexistent/throng.toml")), &[]).unwrap_err();
-        assert!(err.to_string().contains("/nonexistent/throng.toml"), "{err}");
+        assert!(
+            err.to_string().contains("/nonexistent/throng.toml"),
+            "{err}"
+        );
     }
 }

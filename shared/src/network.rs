@@ -111,7 +111,13 @@ pub struct ConvLayer {
 }
 
 impl ConvLayer {
-    fn new(in_channels: usize, out_channels: usize, kernel: usize, stride: usize, device: &Device) -> Self {
+    fn new(
+        in_channels: usize,
+        out_channels: usize,
+        kernel: usize,
+        stride: usize,
+        device: &Device,
+    ) -> Self {
         Self {
             linear: LinearConfig::new(in_channels * kernel, out_channels).init(device),
             kernel,
@@ -307,7 +313,8 @@ pub fn initialize<M: Module>(module: M, rng: &mut Rng) -> M {
                 .map(|_| self.rng.range(-bound, bound) as f32)
                 .collect();
             let require_grad = tensor.is_require_grad();
-            let mut fresh = Tensor::<D>::from_data(TensorData::new(values, shape), &tensor.device());
+            let mut fresh =
+                Tensor::<D>::from_data(TensorData::new(values, shape), &tensor.device());
             if require_grad {
                 fresh = fresh.require_grad();
             }
@@ -379,7 +386,10 @@ impl ObservationBatch {
     pub fn to_tensors(&self, device: &Device) -> (Tensor<3>, Tensor<2>) {
         let scans = TensorData::new(self.scans.clone(), [self.len, self.beams, FRAMES]);
         let state = TensorData::new(self.state.clone(), [self.len, STATE_DIM]);
-        (Tensor::from_data(scans, device), Tensor::from_data(state, device))
+        (
+            Tensor::from_data(scans, device),
+            Tensor::from_data(state, device),
+        )
     }
 }
 
@@ -402,8 +412,22 @@ mod tests {
         let (batch, cin, cout, length, k, s) = (3, 3, 5, 40, 5, 2);
         let layer = initialize(ConvLayer::new(cin, cout, k, s, &device), &mut Rng::new(1));
         // Copy the layer's weights into a Conv1d: conv[o, c, j] = linear[c * k + j, o].
-        let weight = layer.linear.weight.val().into_data().try_to_vec::<f32>().unwrap();
-        let bias = layer.linear.bias.as_ref().unwrap().val().into_data().try_to_vec::<f32>().unwrap();
+        let weight = layer
+            .linear
+            .weight
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let bias = layer
+            .linear
+            .bias
+            .as_ref()
+            .unwrap()
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         let mut conv_weight = vec![0.0f32; cout * cin * k];
         for o in 0..cout {
             for c in 0..cin {
@@ -422,16 +446,20 @@ mod tests {
             &device,
         )));
         let mut rng = Rng::new(2);
-        let input: Vec<f32> = (0..batch * length * cin).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let input: Vec<f32> = (0..batch * length * cin)
+            .map(|_| rng.range(-1.0, 1.0) as f32)
+            .collect();
         // Ours is channels last [B, L, C]; Conv1d's is channels first [B, C, L].
         let ours = layer.forward(Tensor::from_data(
             TensorData::new(input.clone(), [batch, length, cin]),
             &device,
         ));
-        let theirs = relu(conv.forward(
-            Tensor::<3>::from_data(TensorData::new(input, [batch, length, cin]), &device)
-                .swap_dims(1, 2),
-        ))
+        let theirs = relu(
+            conv.forward(
+                Tensor::<3>::from_data(TensorData::new(input, [batch, length, cin]), &device)
+                    .swap_dims(1, 2),
+            ),
+        )
         .swap_dims(1, 2);
         assert_eq!(ours.dims(), theirs.dims());
         let a = ours.into_data().try_to_vec::<f32>().unwrap();
@@ -465,6 +493,38 @@ mod tests {
         assert_eq!(action.dims(), [2, 2]);
         let critic = CriticNetwork::new(&NetworkSpec::critic(&config), &device);
         assert_eq!(critic.forward(scans, state, action).dims(), [2, 1]);
+    }
+
+    #[test]
+    fn flex_and_ndarray_give_the_same_forward_output() {
+        let config = Config::default();
+        let spec = NetworkSpec::q_network(&config);
+        let flex = initialize(QNetwork::new(&spec, &Device::flex()), &mut Rng::new(8));
+        let values = crate::weights::flatten(&flex);
+        let nd_device = device(Backend::Ndarray);
+        let nd = crate::weights::unflatten(QNetwork::new(&spec, &nd_device), &values).unwrap();
+        let mut batch = ObservationBatch::for_config(&config);
+        let mut rng = Rng::new(9);
+        for _ in 0..8 {
+            let mut obs = Observation::ZERO;
+            for frame in &mut obs.scans {
+                for r in frame.iter_mut() {
+                    *r = rng.below(10_001) as u16;
+                }
+            }
+            for s in &mut obs.state {
+                *s = rng.range(-1.0, 1.0) as f32;
+            }
+            batch.push(&obs);
+        }
+        let (s1, t1) = batch.to_tensors(&Device::flex());
+        let (s2, t2) = batch.to_tensors(&nd_device);
+        let a: Vec<f32> = flex.forward(s1, t1).into_data().iter::<f32>().collect();
+        let b: Vec<f32> = nd.forward(s2, t2).into_data().iter::<f32>().collect();
+        assert_eq!(a.len(), 8 * 18);
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-4, "flex {x} vs ndarray {y}");
+        }
     }
 
     #[test]

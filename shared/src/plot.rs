@@ -24,6 +24,13 @@ pub fn register_font() {
 mod tests {
     #[test]
     fn the_shipped_font_parses() {
-        assert!(plotters::style::register_font("test-font", plotters::style::FontStyle::Normal, super::FONT).is_ok());
+        assert!(
+            plotters::style::register_font(
+                "test-font",
+                plotters::style::FontStyle::Normal,
+                super::FONT
+            )
+            .is_ok()
+        );
     }
 }

@@ -124,9 +124,15 @@ mod tests {
             }
         }
         // Order of the coordinates matters: (1, 2) and (2, 1) are different streams.
-        assert_ne!(derive(7, Stream::Episode, &[1, 2]), derive(7, Stream::Episode, &[2, 1]));
+        assert_ne!(
+            derive(7, Stream::Episode, &[1, 2]),
+            derive(7, Stream::Episode, &[2, 1])
+        );
         // A different run seed gives a different seed for the same coordinates.
-        assert_ne!(derive(7, Stream::Episode, &[0]), derive(8, Stream::Episode, &[0]));
+        assert_ne!(
+            derive(7, Stream::Episode, &[0]),
+            derive(8, Stream::Episode, &[0])
+        );
     }
 
     #[test]
@@ -164,6 +170,9 @@ mod tests {
         for _ in 0..70_000 {
             counts[rng.below(7) as usize] += 1;
         }
-        assert!(counts.iter().all(|&c| (9_000..11_000).contains(&c)), "{counts:?}");
+        assert!(
+            counts.iter().all(|&c| (9_000..11_000).contains(&c)),
+            "{counts:?}"
+        );
     }
 }

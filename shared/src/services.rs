@@ -38,9 +38,7 @@ pub const MAX_REQUESTS_IN_FLIGHT: usize = 4;
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
     /// The run id cannot be part of a service name or file prefix.
-    #[error(
-        "run id `{0}` is not usable: use 1 to 48 characters from A-Z, a-z, 0-9, '-' and '_'"
-    )]
+    #[error("run id `{0}` is not usable: use 1 to 48 characters from A-Z, a-z, 0-9, '-' and '_'")]
     BadRunId(String),
     /// iceoryx2 refused to create the node.
     #[error("cannot create iceoryx2 node `{name}`: {message}")]
@@ -180,15 +178,23 @@ fn max_nodes(config: &Config) -> usize {
     2 * config.services.max_actors + 16
 }
 
-/// `transitions`: actors → replay server, lossless with back-pressure.
+/// `transitions/<actor>`: actor → replay server, lossless with back-pressure.
+///
+/// One service per actor: an iceoryx2 subscriber takes samples from its publishers in a fixed
+/// order, so with one shared service and a replay server holding ingest back (the rate
+/// limiter), the first actor would get all the bandwidth and the others none. With one
+/// service each, the replay server reads them round-robin. Two publishers are allowed so that a
+/// restarted actor can open its service before its dead predecessor is cleaned up.
 pub fn open_transitions(
     node: &Node<Ipc>,
     ns: &RunNamespace,
     config: &Config,
+    actor: u32,
 ) -> Result<publish_subscribe::PortFactory<Ipc, TransitionBatch, ()>, ServiceError> {
-    node.service_builder(&service_name(ns, "transitions")?)
+    let name = format!("transitions/{actor}");
+    node.service_builder(&service_name(ns, &name)?)
         .publish_subscribe::<TransitionBatch>()
-        .max_publishers(config.services.max_actors)
+        .max_publishers(2)
         .max_subscribers(2)
         .max_nodes(max_nodes(config))
         .subscriber_max_buffer_size(config.services.transitions_buffer)
@@ -196,20 +202,73 @@ pub fn open_transitions(
         .history_size(0)
         .enable_safe_overflow(false)
         .open_or_create()
-        .map_err(|e| open_error(ns, "transitions", e))
+        .map_err(|e| open_error(ns, &name, e))
 }
 
-/// The publisher side of `transitions`: blocks (back-pressure) rather than dropping.
+/// The publisher side of `transitions`: blocks (back-pressure) rather than dropping, except
+/// once the process is stopping: then a send that has waited `timeout` for buffer space gives
+/// up (`SendError::UnableToDeliver`), so a stopping actor is never held forever by a replay
+/// server that no longer takes data in. A SIGINT/SIGTERM that arrives while a send waits sets
+/// `stopping` (see [`stop_requested`]).
 pub fn transitions_publisher(
     service: &publish_subscribe::PortFactory<Ipc, TransitionBatch, ()>,
     ns: &RunNamespace,
+    stopping: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    timeout: std::time::Duration,
 ) -> Result<iceoryx2::port::publisher::Publisher<Ipc, TransitionBatch, ()>, ServiceError> {
+    use iceoryx2::port::BackpressureAction;
     service
         .publisher_builder()
         .max_loaned_samples(2)
         .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
+            if termination_signalled() {
+                stopping.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+            if stopping.load(std::sync::atomic::Ordering::Relaxed) && info.elapsed_time >= timeout {
+                BackpressureAction::DiscardDataAndFail
+            } else {
+                BackpressureAction::Retry
+            }
+        })
         .create()
         .map_err(|e| open_error(ns, "transitions", e))
+}
+
+/// Whether iceoryx2's handler caught SIGINT/SIGTERM since the last look. The signal is consumed
+/// by looking (iceoryx2 keeps only the last one), so every place that looks must record it in
+/// one shared flag: [`stop_requested`] and the transitions publisher do.
+fn termination_signalled() -> bool {
+    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+}
+
+/// Whether the process was asked to stop; the answer is remembered in `stopping`.
+pub fn stop_requested(node: &Node<Ipc>, stopping: &std::sync::atomic::AtomicBool) -> bool {
+    use std::sync::atomic::Ordering;
+    if stopping.load(Ordering::Relaxed) {
+        return true;
+    }
+    if node.wait(std::time::Duration::ZERO).is_err() {
+        stopping.store(true, Ordering::Relaxed);
+        return true;
+    }
+    false
+}
+
+/// Sends a copy of `value`, retrying when a signal interrupted a send that was waiting for
+/// buffer space (iceoryx2 then reports `InternalError` and has delivered nothing). Returns the
+/// number of subscribers it reached.
+pub fn send_retrying<T: std::fmt::Debug + Copy + ZeroCopySend>(
+    publisher: &iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+    value: &T,
+) -> Result<usize, iceoryx2::port::SendError> {
+    loop {
+        let sample = publisher.loan_uninit()?;
+        match sample.write_payload(*value).send() {
+            Err(iceoryx2::port::SendError::InternalError) => continue,
+            other => return other,
+        }
+    }
 }
 
 /// `episodes`: actors → learner (and the supervisor), finished-episode statistics.
@@ -256,7 +315,13 @@ pub fn open_sample(
     ns: &RunNamespace,
     config: &Config,
 ) -> Result<
-    request_response::PortFactory<Ipc, SampleRequest, (), [SampledTransition], SampleResponseHeader>,
+    request_response::PortFactory<
+        Ipc,
+        SampleRequest,
+        (),
+        [SampledTransition],
+        SampleResponseHeader,
+    >,
     ServiceError,
 > {
     node.service_builder(&service_name(ns, "sample")?)
@@ -363,7 +428,10 @@ pub fn remove_run_files_if_last(ns: &RunNamespace) -> usize {
         return 0;
     }
     let files = shm_files(ns);
-    let removed = files.iter().filter(|f| std::fs::remove_file(f).is_ok()).count();
+    let removed = files
+        .iter()
+        .filter(|f| std::fs::remove_file(f).is_ok())
+        .count();
     let _ = std::fs::remove_dir_all(ns.root_dir());
     removed
 }
@@ -455,7 +523,10 @@ mod tests {
     #[test]
     fn unusable_run_ids_are_refused() {
         for id in ["", "a/b", "has space", &"x".repeat(49)] {
-            assert!(matches!(RunNamespace::new(id), Err(ServiceError::BadRunId(_))), "{id:?}");
+            assert!(
+                matches!(RunNamespace::new(id), Err(ServiceError::BadRunId(_))),
+                "{id:?}"
+            );
         }
     }
 }

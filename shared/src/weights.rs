@@ -60,7 +60,10 @@ impl ModuleVisitor for Shapes {
 
 /// The identity of `module`'s parameter layout (shapes in visit order).
 pub fn layout_id<M: Module>(module: &M) -> u64 {
-    let mut shapes = Shapes { hash: 0x7468_726f_6e67, count: 0 };
+    let mut shapes = Shapes {
+        hash: 0x7468_726f_6e67,
+        count: 0,
+    };
     module.visit(&mut shapes);
     shapes.hash
 }
@@ -246,7 +249,14 @@ impl PolicyFile {
         bytes.extend_from_slice(POLICY_MAGIC);
         bytes.extend_from_slice(&(config.len() as u64).to_le_bytes());
         bytes.extend_from_slice(config.as_bytes());
-        for word in [h.version, h.learner_step, h.checksum, h.layout_id, h.round, h.len] {
+        for word in [
+            h.version,
+            h.learner_step,
+            h.checksum,
+            h.layout_id,
+            h.round,
+            h.len,
+        ] {
             bytes.extend_from_slice(&word.to_le_bytes());
         }
         bytes.extend_from_slice(&h.pedestrians.to_le_bytes());
@@ -295,7 +305,8 @@ impl PolicyFile {
             u64::from_le_bytes(w)
         };
         let config_len = word(take(8)?) as usize;
-        let config_text = std::str::from_utf8(take(config_len)?).map_err(|_| malformed("configuration is not UTF-8"))?;
+        let config_text = std::str::from_utf8(take(config_len)?)
+            .map_err(|_| malformed("configuration is not UTF-8"))?;
         let config = crate::config::Config::from_toml(config_text, &path.display().to_string())
             .map_err(|source| PolicyFileError::Config {
                 path: path.to_path_buf(),
@@ -323,7 +334,11 @@ impl PolicyFile {
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
-        Ok(PolicyFile { config, header, values })
+        Ok(PolicyFile {
+            config,
+            header,
+            values,
+        })
     }
 }
 
@@ -360,7 +375,15 @@ mod tests {
         let spec = NetworkSpec::q_network(&config);
         let trained = initialize(QNetwork::new(&spec, &device), &mut Rng::new(11));
         let values = flatten(&trained);
-        let message = header(&values, layout_id(&trained), Publication { version: 3, learner_step: 60, ..Publication::default() });
+        let message = header(
+            &values,
+            layout_id(&trained),
+            Publication {
+                version: 3,
+                learner_step: 60,
+                ..Publication::default()
+            },
+        );
 
         // The receiving side: another freshly initialised network of the same shape.
         let receiver = initialize(QNetwork::new(&spec, &device), &mut Rng::new(99));
@@ -373,7 +396,10 @@ mod tests {
         let (scans, state) = batch.to_tensors(&device);
         let a = trained.forward(scans.clone(), state.clone()).into_data();
         let b = loaded.forward(scans, state).into_data();
-        assert_eq!(a.try_to_vec::<f32>().unwrap(), b.try_to_vec::<f32>().unwrap());
+        assert_eq!(
+            a.try_to_vec::<f32>().unwrap(),
+            b.try_to_vec::<f32>().unwrap()
+        );
     }
 
     #[test]
@@ -383,17 +409,28 @@ mod tests {
         let values = flatten(&q);
         let file = PolicyFile {
             config: config.clone(),
-            header: header(&values, layout_id(&q), Publication { version: 4, ..Publication::default() }),
+            header: header(
+                &values,
+                layout_id(&q),
+                Publication {
+                    version: 4,
+                    ..Publication::default()
+                },
+            ),
             values,
         };
-        let path = std::env::temp_dir().join(format!("throng-policy-{}.weights", std::process::id()));
+        let path =
+            std::env::temp_dir().join(format!("throng-policy-{}.weights", std::process::id()));
         file.write(&path).unwrap();
         assert_eq!(PolicyFile::read(&path).unwrap(), file);
         let mut bytes = std::fs::read(&path).unwrap();
         let middle = bytes.len() / 2;
         bytes[middle] ^= 1;
         std::fs::write(&path, &bytes).unwrap();
-        assert!(matches!(PolicyFile::read(&path), Err(PolicyFileError::Corrupt { .. })));
+        assert!(matches!(
+            PolicyFile::read(&path),
+            Err(PolicyFileError::Corrupt { .. })
+        ));
         std::fs::write(&path, &bytes[..100]).unwrap();
         assert!(PolicyFile::read(&path).is_err());
         std::fs::remove_file(&path).unwrap();
@@ -406,7 +443,14 @@ mod tests {
         let q = QNetwork::new(&NetworkSpec::q_network(&config), &device);
         let values = flatten(&q);
         let id = layout_id(&q);
-        let good = header(&values, id, Publication { version: 1, ..Publication::default() });
+        let good = header(
+            &values,
+            id,
+            Publication {
+                version: 1,
+                ..Publication::default()
+            },
+        );
 
         let other = Config::from_toml("[network]\nhidden = [64]\n", "t").unwrap();
         let other_q = QNetwork::new(&NetworkSpec::q_network(&other), &device);
@@ -416,11 +460,17 @@ mod tests {
         ));
         let mut corrupt = values.clone();
         corrupt[17] += 1.0;
-        assert!(matches!(verify(&good, &corrupt, id), Err(WeightsError::Checksum { .. })));
+        assert!(matches!(
+            verify(&good, &corrupt, id),
+            Err(WeightsError::Checksum { .. })
+        ));
         assert!(matches!(
             verify(&good, &values[1..], id),
             Err(WeightsError::Length { .. })
         ));
-        assert!(matches!(unflatten(q, &values[1..]), Err(WeightsError::Length { .. })));
+        assert!(matches!(
+            unflatten(q, &values[1..]),
+            Err(WeightsError::Length { .. })
+        ));
     }
 }

@@ -331,7 +331,9 @@ impl RejectReason {
 pub const REJECT_REASONS: usize = RejectReason::ALL.len();
 
 /// One `replay-stats` message: the replay server's counters.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 pub struct ReplayStats {
     /// Transitions in the table.
@@ -419,12 +421,18 @@ mod tests {
     #[test]
     fn layouts_are_pinned() {
         // A change here changes the wire: bump LAYOUT_VERSION with it.
-        assert_eq!(size_of::<Observation>(), 2 * MAX_BEAMS * FRAMES + 8 * FRAMES + 4 * STATE_DIM);
+        assert_eq!(
+            size_of::<Observation>(),
+            2 * MAX_BEAMS * FRAMES + 8 * FRAMES + 4 * STATE_DIM
+        );
         assert_eq!(size_of::<Observation>(), 2208);
         assert_eq!(align_of::<Observation>(), 8);
         assert_eq!(size_of::<Transition>(), 4448);
         assert_eq!(align_of::<Transition>(), 8);
-        assert_eq!(size_of::<TransitionBatch>(), 56 + TRANSITIONS_PER_BATCH * 4448);
+        assert_eq!(
+            size_of::<TransitionBatch>(),
+            56 + TRANSITIONS_PER_BATCH * 4448
+        );
         assert_eq!(align_of::<TransitionBatch>(), 8);
         assert_eq!(size_of::<WeightsHeader>(), 56);
         assert_eq!(size_of::<EpisodeStats>(), 64);

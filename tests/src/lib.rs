@@ -46,9 +46,16 @@ impl TestRun {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("creating the test directory");
         let config = dir.join("config.toml");
-        let text = format!("{toml}\n[run]\nruns_dir = \"{}\"\n", dir.join("runs").display());
+        let text = format!(
+            "{toml}\n[run]\nruns_dir = \"{}\"\n",
+            dir.join("runs").display()
+        );
         std::fs::write(&config, text).expect("writing the test config");
-        Self { run_id, dir, config }
+        Self {
+            run_id,
+            dir,
+            config,
+        }
     }
 
     /// `runs/<run-id>/`.
@@ -64,7 +71,12 @@ impl TestRun {
         let mut command = Command::new(bin_dir().join(binary));
         command.args(args);
         if binary != "supervisor" || args.first() == Some(&"run") {
-            command.args(["--run-id", &self.run_id, "--config", self.config.to_str().expect("utf-8 path")]);
+            command.args([
+                "--run-id",
+                &self.run_id,
+                "--config",
+                self.config.to_str().expect("utf-8 path"),
+            ]);
         }
         let child = command
             .stdin(Stdio::null())
@@ -72,13 +84,17 @@ impl TestRun {
             .stderr(err)
             .spawn()
             .unwrap_or_else(|e| panic!("starting {binary}: {e}"));
-        Proc { child, log: log_path }
+        Proc {
+            child,
+            log: log_path,
+        }
     }
 
     /// The report process `name` wrote at exit.
     pub fn report(&self, name: &str) -> Value {
         let path = self.run_dir().join("reports").join(format!("{name}.json"));
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+        let text = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
         serde_json::from_str(&text).unwrap_or_else(|e| panic!("parsing {}: {e}", path.display()))
     }
 
@@ -141,7 +157,11 @@ impl Proc {
             if Instant::now() >= deadline {
                 let _ = self.child.kill();
                 let _ = self.child.wait();
-                panic!("{} did not exit in time; its log:\n{}", self.log.display(), self.log_text());
+                panic!(
+                    "{} did not exit in time; its log:\n{}",
+                    self.log.display(),
+                    self.log_text()
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         }

@@ -11,7 +11,11 @@ fn transitions_flow_without_loss_the_learner_updates_and_weights_reach_the_actor
     let mut actors: Vec<_> = (0..2)
         .map(|i| {
             let id = i.to_string();
-            run.spawn("actor", &["run", "--actor-id", &id, "--actors", "2"], &format!("actor-{i}"))
+            run.spawn(
+                "actor",
+                &["run", "--actor-id", &id, "--actors", "2"],
+                &format!("actor-{i}"),
+            )
         })
         .collect();
 
@@ -21,33 +25,72 @@ fn transitions_flow_without_loss_the_learner_updates_and_weights_reach_the_actor
             .iter()
             .any(|r| r["kind"] == "learner" && r["updates"].as_u64().unwrap_or(0) >= 60)
     });
-    assert!(learned, "the learner made too few updates; its log:\n{}", learner.log_text());
+    assert!(
+        learned,
+        "the learner made too few updates; its log:\n{}",
+        learner.log_text()
+    );
 
     // Orderly shutdown: actors (they flush), then the learner, then the replay server.
     for a in &actors {
         a.signal(libc::SIGTERM);
     }
     for a in &mut actors {
-        assert!(a.wait(Duration::from_secs(30)).success(), "actor failed:\n{}", a.log_text());
+        assert!(
+            a.wait(Duration::from_secs(30)).success(),
+            "actor failed:\n{}",
+            a.log_text()
+        );
     }
     learner.signal(libc::SIGTERM);
-    assert!(learner.wait(Duration::from_secs(60)).success(), "learner failed:\n{}", learner.log_text());
+    assert!(
+        learner.wait(Duration::from_secs(60)).success(),
+        "learner failed:\n{}",
+        learner.log_text()
+    );
     replay.signal(libc::SIGTERM);
-    assert!(replay.wait(Duration::from_secs(30)).success(), "replay failed:\n{}", replay.log_text());
+    assert!(
+        replay.wait(Duration::from_secs(30)).success(),
+        "replay failed:\n{}",
+        replay.log_text()
+    );
 
-    let sent: u64 = (0..2).map(|i| run.report(&format!("actor-{i}"))["transitions_sent"].as_u64().unwrap()).sum();
+    let sent: u64 = (0..2)
+        .map(|i| {
+            run.report(&format!("actor-{i}"))["transitions_sent"]
+                .as_u64()
+                .unwrap()
+        })
+        .sum();
     let replay_report = run.report("replay-server");
     assert!(sent > 0);
-    assert_eq!(replay_report["received"].as_u64().unwrap(), sent, "every sent transition was received");
+    assert_eq!(
+        replay_report["received"].as_u64().unwrap(),
+        sent,
+        "every sent transition was received"
+    );
     assert_eq!(replay_report["lost"].as_u64().unwrap(), 0);
     assert_eq!(replay_report["sequence_gaps"].as_u64().unwrap(), 0);
-    let rejected: u64 = replay_report["rejected"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).sum();
+    let rejected: u64 = replay_report["rejected"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
     assert_eq!(replay_report["inserted"].as_u64().unwrap() + rejected, sent);
     for i in 0..2 {
         let actor = run.report(&format!("actor-{i}"));
         assert_eq!(actor["transitions_dropped"].as_u64().unwrap(), 0);
-        assert!(actor["weights_loaded"].as_u64().unwrap() >= 2, "actor {i} loaded {}", actor["weights_loaded"]);
+        assert!(
+            actor["weights_loaded"].as_u64().unwrap() >= 2,
+            "actor {i} loaded {}",
+            actor["weights_loaded"]
+        );
     }
     assert!(run.report("learner")["updates"].as_u64().unwrap() > 0);
-    assert!(run.shm_files().is_empty(), "left in /dev/shm: {:?}", run.shm_files());
+    assert!(
+        run.shm_files().is_empty(),
+        "left in /dev/shm: {:?}",
+        run.shm_files()
+    );
 }

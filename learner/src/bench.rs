@@ -1,0 +1,124 @@
+//! `learner bench`: the time of one update on the configured network, on a fixed synthetic
+//! batch (random scans and states, uniform actions), and of its parts.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::agent::Agent;
+use crate::batch::{DeviceBatch, HostBatch};
+use crate::optim::training_device;
+use throng_shared::config::{Algorithm, Config};
+use throng_shared::network::{NetworkSpec, device};
+use throng_shared::seed::Rng;
+use throng_shared::weights::parameter_count;
+use throng_shared::wire::{ACTION_DIM, FRAMES, NO_ACTION_INDEX, SampledTransition, Transition};
+
+/// Measured figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct LearnerBench {
+    /// "dqn" or "ddpg".
+    pub algorithm: String,
+    /// Parameters of the acting network.
+    pub parameters: usize,
+    /// Batch size.
+    pub batch: usize,
+    /// Updates timed.
+    pub updates: usize,
+    /// Median milliseconds per update.
+    pub median_ms: f64,
+    /// Mean milliseconds per update.
+    pub mean_ms: f64,
+    /// 90th percentile.
+    pub p90_ms: f64,
+    /// Milliseconds to turn a sampled batch into tensors (the pipeline thread's share).
+    pub batch_to_tensors_ms: f64,
+}
+
+/// A batch of `n` random transitions of `config`'s shapes.
+pub fn synthetic_batch(config: &Config, n: usize, seed: u64) -> Vec<SampledTransition> {
+    let mut rng = Rng::new(seed);
+    let beams = config.laser.beams();
+    let max_mm = (config.laser.max_range * 1000.0) as u64;
+    let actions = config.discrete_actions() as u64;
+    let dim = config.continuous_action_dim();
+    (0..n)
+        .map(|_| {
+            let mut t = Transition::ZERO;
+            for obs in [&mut t.obs, &mut t.next_obs] {
+                for f in 0..FRAMES {
+                    for r in &mut obs.scans[f][..beams] {
+                        *r = rng.below(max_mm + 1) as u16;
+                    }
+                }
+                for s in &mut obs.state {
+                    *s = rng.range(-1.0, 1.0) as f32;
+                }
+            }
+            match config.run.algorithm {
+                Algorithm::Dqn => t.action_index = rng.below(actions) as u32,
+                Algorithm::Ddpg => {
+                    t.action_index = NO_ACTION_INDEX;
+                    for a in &mut t.action[..dim.min(ACTION_DIM)] {
+                        *a = rng.range(-1.0, 1.0) as f32;
+                    }
+                }
+            }
+            t.reward = rng.range(-1.0, 1.0) as f32;
+            t.discount = if rng.chance(0.05) { 0.0 } else { 0.97 };
+            t.steps = 1;
+            SampledTransition {
+                key: 0,
+                weight: rng.range(0.2, 1.0) as f32,
+                reserved: 0,
+                transition: t,
+            }
+        })
+        .collect()
+}
+
+/// Times `updates` updates (after `updates / 5 + 3` warm-up ones) on one fixed batch.
+pub fn run(config: &Config, updates: usize) -> LearnerBench {
+    let training = training_device(config.learner.backend);
+    let mut agent = Agent::new(config, &training, &mut Rng::new(1));
+    let items = synthetic_batch(config, config.batch_size(), 2);
+    let mut host = HostBatch::new(config);
+    let plain = device(config.learner.backend);
+    let start = Instant::now();
+    let conversions = 20;
+    let mut batch: Option<DeviceBatch> = None;
+    for _ in 0..conversions {
+        host.fill(&items);
+        batch = Some(host.to_device(&plain));
+    }
+    let batch_to_tensors_ms = start.elapsed().as_secs_f64() * 1e3 / conversions as f64;
+    let batch = batch.expect("at least one conversion");
+    for _ in 0..updates / 5 + 3 {
+        agent.update(&batch);
+    }
+    let mut times: Vec<f64> = (0..updates)
+        .map(|_| {
+            let t = Instant::now();
+            std::hint::black_box(agent.update(&batch));
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let spec = NetworkSpec::acting(config);
+    let parameters = match config.run.algorithm {
+        Algorithm::Dqn => parameter_count(&throng_shared::network::QNetwork::new(&spec, &plain)),
+        Algorithm::Ddpg => {
+            parameter_count(&throng_shared::network::PolicyNetwork::new(&spec, &plain))
+        }
+    };
+    LearnerBench {
+        algorithm: format!("{:?}", config.run.algorithm).to_lowercase(),
+        parameters,
+        batch: config.batch_size(),
+        updates,
+        median_ms: times[times.len() / 2],
+        mean_ms: times.iter().sum::<f64>() / times.len() as f64,
+        p90_ms: times[times.len() * 9 / 10],
+        batch_to_tensors_ms,
+    }
+}

@@ -1,0 +1,188 @@
+//! Learning-curve plots, redrawn during training into `runs/<id>/plots/learning_curves.png`:
+//! success rates (exploring actors and greedy evaluation apart), collision rates, mean return,
+//! the loss, and the thesis's Q diagnostics (mean max-Q over fixed states, Fig. 4.3; mean
+//! |Q − observed return|, Fig. 4.4).
+
+use std::path::PathBuf;
+
+use plotters::prelude::*;
+use serde_json::Value;
+use throng_shared::wire::EvaluationResult;
+
+type Series = Vec<(f64, f64)>;
+
+/// The history the plots are drawn from.
+pub struct Plots {
+    dir: PathBuf,
+    success: Series,
+    person_collisions: Series,
+    eval_success: Series,
+    eval_collisions: Series,
+    mean_return: Series,
+    eval_return: Series,
+    loss: Series,
+    mean_q: Series,
+    fixed_max_q: Series,
+    q_gap: Series,
+}
+
+impl Plots {
+    /// Empty plots drawn into `dir`.
+    pub fn new(dir: PathBuf) -> Self {
+        Self {
+            dir,
+            success: Vec::new(),
+            person_collisions: Vec::new(),
+            eval_success: Vec::new(),
+            eval_collisions: Vec::new(),
+            mean_return: Vec::new(),
+            eval_return: Vec::new(),
+            loss: Vec::new(),
+            mean_q: Vec::new(),
+            fixed_max_q: Vec::new(),
+            q_gap: Vec::new(),
+        }
+    }
+
+    /// Adds a learner record (see `metrics`).
+    pub fn add_learner(&mut self, record: &Value) {
+        let x = record["updates"].as_f64().unwrap_or(0.0);
+        let push = |series: &mut Series, key: &str| {
+            if let Some(y) = record[key].as_f64() {
+                series.push((x, y));
+            }
+        };
+        if record["charts/episodes_in_period"].as_u64().unwrap_or(0) > 0 {
+            push(&mut self.success, "charts/success_rate");
+            push(&mut self.person_collisions, "charts/person_collision_rate");
+            push(&mut self.mean_return, "charts/mean_return");
+        }
+        push(&mut self.loss, "losses/loss");
+        push(&mut self.mean_q, "losses/mean_q");
+        push(&mut self.fixed_max_q, "losses/fixed_max_q");
+    }
+
+    /// Adds a greedy evaluation.
+    pub fn add_eval(&mut self, r: &EvaluationResult) {
+        let x = r.updates as f64;
+        self.eval_success.push((x, f64::from(r.success_rate)));
+        self.eval_collisions
+            .push((x, f64::from(r.person_collision_rate)));
+        self.eval_return.push((x, f64::from(r.mean_return)));
+        if r.q_return_gap >= 0.0 {
+            self.q_gap.push((x, f64::from(r.q_return_gap)));
+        }
+    }
+
+    /// Redraws the PNG; a failure is logged, never fatal.
+    pub fn draw(&self) {
+        if self.loss.is_empty() {
+            return;
+        }
+        if let Err(e) = self.try_draw() {
+            tracing::warn!("could not draw the learning curves: {e}");
+        }
+    }
+
+    fn try_draw(&self) -> Result<(), String> {
+        throng_shared::plot::register_font();
+        std::fs::create_dir_all(&self.dir).map_err(|e| e.to_string())?;
+        let path = self.dir.join("learning_curves.png");
+        let root = BitMapBackend::new(&path, (1200, 860)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let panels = root.split_evenly((2, 2));
+        let blue = RGBColor(31, 119, 180);
+        let orange = RGBColor(255, 127, 14);
+        let green = RGBColor(44, 160, 44);
+        let red = RGBColor(214, 39, 40);
+        panel(
+            &panels[0],
+            "success and person collisions",
+            &[
+                ("success (exploring)", &self.success, blue),
+                ("success (greedy eval)", &self.eval_success, green),
+                ("collisions (exploring)", &self.person_collisions, orange),
+                ("collisions (greedy eval)", &self.eval_collisions, red),
+            ],
+            Some((0.0, 1.0)),
+        )?;
+        panel(
+            &panels[1],
+            "mean return",
+            &[
+                ("exploring", &self.mean_return, blue),
+                ("greedy eval", &self.eval_return, green),
+            ],
+            None,
+        )?;
+        panel(&panels[2], "loss", &[("loss", &self.loss, red)], None)?;
+        panel(
+            &panels[3],
+            "Q diagnostics",
+            &[
+                ("mean Q(s,a) sampled", &self.mean_q, blue),
+                (
+                    "mean max Q, fixed states (Fig. 4.3)",
+                    &self.fixed_max_q,
+                    green,
+                ),
+                ("|Q - return| greedy (Fig. 4.4)", &self.q_gap, orange),
+            ],
+            None,
+        )?;
+        root.present().map_err(|e| e.to_string())
+    }
+}
+
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    series: &[(&str, &Series, RGBColor)],
+    y_range: Option<(f64, f64)>,
+) -> Result<(), String> {
+    let points = series.iter().flat_map(|(_, s, _)| s.iter());
+    let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
+    let (y_min, y_max) = y_range.unwrap_or_else(|| {
+        let lo = points.clone().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        let hi = points.map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+        if lo.is_finite() && hi > lo {
+            (lo, hi + 0.05 * (hi - lo))
+        } else {
+            (lo.min(0.0), lo.max(0.0) + 1.0)
+        }
+    });
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..x_max, y_min..y_max)
+        .map_err(|e| format!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("learner updates")
+        .draw()
+        .map_err(|e| format!("{e:?}"))?;
+    for &(label, points, color) in series {
+        if points.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| format!("{e:?}"))?
+            .label(label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| format!("{e:?}"))?;
+    Ok(())
+}

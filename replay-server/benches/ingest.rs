@@ -1,0 +1,138 @@
+//! `cargo bench -p throng-replay --bench ingest`: ingest from 2 actor processes over iceoryx2.
+//!
+//! The bench re-runs itself as two publisher processes (`--publish`), each sending the same
+//! fixed number of numbered batches of fresh synthetic transitions through the real
+//! `transitions` service (lossless: no overflow, publishers retry until delivered). This
+//! process runs the replay server's own ingest path (validation, accounting, compact insert
+//! into a 1 M prioritized table) and reports transitions/s and what was lost (must be 0).
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use throng_replay::ReplayServer;
+use throng_replay::synthetic::SyntheticStream;
+use throng_shared::config::Config;
+use throng_shared::run::RunDir;
+use throng_shared::services::{self, RunNamespace};
+use throng_shared::wire::{LAYOUT_VERSION, TRANSITIONS_PER_BATCH, Transition, TransitionBatch};
+
+const BATCHES_PER_ACTOR: u64 = 20_000;
+
+fn config() -> Config {
+    Config::from_toml(
+        "[replay]\ncapacity = 1000000\nsamples_per_insert = 0.0\nsnapshot = false\n[services]\ntransitions_buffer = 256\n",
+        "bench",
+    )
+    .expect("valid config")
+}
+
+fn publish(run_id: &str, actor: u32) {
+    let config = config();
+    let ns = RunNamespace::new(run_id).expect("run id");
+    let node = ns
+        .quiet_node(&format!("bench-actor-{actor}"))
+        .expect("node");
+    let service = services::open_transitions(&node, &ns, &config, actor).expect("service");
+    let stopping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let publisher =
+        services::transitions_publisher(&service, &ns, stopping, Duration::from_secs(2))
+            .expect("publisher");
+    let mut streams: Vec<SyntheticStream> = (0..4)
+        .map(|e| SyntheticStream::new(u64::from(actor) * 16 + e, 360))
+        .collect();
+    let mut batch = Box::new(TransitionBatch {
+        layout_version: LAYOUT_VERSION,
+        actor_id: actor,
+        incarnation: 1,
+        sequence: 0,
+        sent_before: 0,
+        policy_version: 1,
+        round: 0,
+        len: TRANSITIONS_PER_BATCH as u32,
+        flags: 0,
+        transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
+    });
+    use iceoryx2::prelude::PortFactory as _;
+    while service.dynamic_config().number_of_subscribers() == 0 {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for seq in 0..BATCHES_PER_ACTOR {
+        let stream = &mut streams[(seq % 4) as usize];
+        for t in batch.transitions.iter_mut() {
+            *t = stream.next_transition();
+        }
+        batch.sequence = seq;
+        batch.sent_before = seq * TRANSITIONS_PER_BATCH as u64;
+        services::send_retrying(&publisher, &*batch).expect("send");
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--publish") {
+        publish(&args[i + 1], args[i + 2].parse().expect("actor id"));
+        return;
+    }
+    throng_shared::logging::init("bench");
+    let run_id = format!("bench-ingest-{}", std::process::id());
+    let config = config();
+    let ns = RunNamespace::new(&run_id).expect("run id");
+    let dir = std::env::temp_dir().join(&run_id);
+    let mut server = ReplayServer::new(&config, 2, RunDir::new(&dir, &run_id)).expect("server");
+    let node = ns.quiet_node("bench-replay").expect("node");
+    let services: Vec<_> = (0..2)
+        .map(|a| services::open_transitions(&node, &ns, &config, a).expect("service"))
+        .collect();
+    let subscribers: Vec<_> = services
+        .iter()
+        .map(|s| {
+            s.subscriber_builder()
+                .buffer_size(config.services.transitions_buffer)
+                .create()
+                .expect("subscriber")
+        })
+        .collect();
+    let exe = std::env::current_exe().expect("bench executable");
+    let mut children: Vec<_> = (0..2)
+        .map(|a| {
+            Command::new(&exe)
+                .args(["--publish", &run_id, &a.to_string()])
+                .spawn()
+                .expect("publisher process")
+        })
+        .collect();
+    let expected = 2 * BATCHES_PER_ACTOR * TRANSITIONS_PER_BATCH as u64;
+    let mut start = None;
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while server.stats().received < expected && Instant::now() < deadline {
+        let mut any = false;
+        for subscriber in &subscribers {
+            if let Some(sample) = subscriber.receive().expect("receive") {
+                start.get_or_insert_with(Instant::now);
+                server.receive_batch(sample.payload());
+                any = true;
+            }
+        }
+        if !any {
+            std::hint::spin_loop();
+        }
+    }
+    let elapsed = start.map_or(0.0, |s| s.elapsed().as_secs_f64());
+    for c in &mut children {
+        let _ = c.wait();
+    }
+    let stats = server.stats();
+    println!(
+        "ingest from 2 actor processes over iceoryx2: {:.2} M transitions/s ({} received of {expected} sent, {} lost, {} sequence gaps, {} stored)",
+        stats.received as f64 / elapsed / 1e6,
+        stats.received,
+        stats.lost + (expected - stats.received),
+        stats.sequence_gaps,
+        stats.inserted
+    );
+    drop(subscribers);
+    drop(services);
+    drop(node);
+    services::remove_run_files_if_last(&ns);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,0 +1,138 @@
+//! `cargo bench -p throng-replay`: the replay table's figures.
+//!
+//! 1. insert throughput (batched, validated as the server does) into a 1 M-capacity
+//!    prioritized table, in steady state (the table full and evicting);
+//! 2. sample(64) + update(64) latency at 1 M capacity (median and p99), and the same with the
+//!    sampled transitions reassembled as the server's response carries them;
+//! 3. bytes per transition and the process's resident memory with 1 M stored.
+//!
+//! The transitions come from synthetic actor streams: consecutive observations share scans as
+//! real ones do (n = 3, 3 frames). The ingest figure over iceoryx2 is `ingest.rs`.
+
+use std::time::Instant;
+
+use throng_replay::Table;
+use throng_replay::synthetic::SyntheticStream;
+use throng_replay::validate::Validator;
+use throng_shared::config::Config;
+use throng_shared::seed::Rng;
+use throng_shared::wire::{FRAMES, TRANSITIONS_PER_BATCH, Transition};
+
+fn rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| {
+            s.split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .map_or(0, |pages| pages * 4096)
+}
+
+fn main() {
+    let capacity = 1_000_000;
+    let config = Config::from_toml(&format!("[replay]\ncapacity = {capacity}\n"), "bench")
+        .expect("valid config");
+    let validator = Validator::new(&config);
+    let mut table = Table::new(&config.replay, config.laser.beams(), 1);
+    let rss_before = rss_bytes();
+    // 8 actor-env streams interleaved batch by batch, as 8 envs of 2 actors would arrive.
+    let mut streams: Vec<SyntheticStream> = (0..8).map(|i| SyntheticStream::new(i, 360)).collect();
+    let mut batch = vec![Transition::ZERO; TRANSITIONS_PER_BATCH];
+    let fill = |streams: &mut Vec<SyntheticStream>, k: usize, batch: &mut Vec<Transition>| {
+        let stream = &mut streams[k % 8];
+        for t in batch.iter_mut() {
+            *t = stream.next_transition();
+        }
+    };
+    // Fill to capacity.
+    let mut k = 0;
+    while table.len() < capacity {
+        fill(&mut streams, k, &mut batch);
+        for t in &batch {
+            if validator.check(t).is_ok() {
+                table.insert(t);
+            }
+        }
+        k += 1;
+    }
+    let rss_full = rss_bytes();
+
+    // 1. Steady-state inserts (evicting). The batches are made beforehand (as the actors make
+    // them in their own processes): fresh transitions, each bringing its one new scan.
+    let batches = 2_000;
+    let prepared: Vec<Vec<Transition>> = (0..batches)
+        .map(|i| {
+            let mut b = vec![Transition::ZERO; TRANSITIONS_PER_BATCH];
+            fill(&mut streams, k + i, &mut b);
+            b
+        })
+        .collect();
+    let start = Instant::now();
+    for batch in &prepared {
+        for t in batch {
+            if validator.check(t).is_ok() {
+                table.insert(t);
+            }
+        }
+    }
+    let insert_s = start.elapsed().as_secs_f64();
+    let inserted = (batches * TRANSITIONS_PER_BATCH) as f64;
+    println!(
+        "insert: {:.2} M transitions/s (batches of {TRANSITIONS_PER_BATCH}, validated, 1 M prioritized table, evicting)",
+        inserted / insert_s / 1e6
+    );
+
+    // 2. sample(64) + update(64).
+    let mut rng = Rng::new(5);
+    let mut sampled = Vec::new();
+    let mut times = Vec::new();
+    let mut out = Transition::ZERO;
+    let mut with_fill = Vec::new();
+    for round in 0..20_000 {
+        let t0 = Instant::now();
+        table.sample(64, 0.5, &mut sampled);
+        for s in &sampled {
+            table.update_priority(s.key, rng.uniform() as f32 * 2.0);
+        }
+        let t1 = Instant::now();
+        if round % 2 == 0 {
+            table.sample(64, 0.5, &mut sampled);
+            for s in &sampled {
+                table.fill(s.slot, &mut out);
+                std::hint::black_box(&out);
+            }
+            for s in &sampled {
+                table.update_priority(s.key, rng.uniform() as f32 * 2.0);
+            }
+            with_fill.push(t1.elapsed().as_secs_f64() * 1e6);
+        }
+        times.push((t1 - t0).as_secs_f64() * 1e6);
+    }
+    times.sort_by(f64::total_cmp);
+    with_fill.sort_by(f64::total_cmp);
+    println!(
+        "sample(64) + update(64): median {:.1} µs, p99 {:.1} µs (1 M prioritized table)",
+        times[times.len() / 2],
+        times[times.len() * 99 / 100]
+    );
+    println!(
+        "sample(64) + reassembling 64 transitions + update(64): median {:.1} µs, p99 {:.1} µs",
+        with_fill[with_fill.len() / 2],
+        with_fill[with_fill.len() * 99 / 100]
+    );
+
+    // 3. Memory.
+    println!(
+        "memory: {:.0} bytes per transition held by the table ({} scans for {} transitions); resident {:.2} GB with 1 M stored (+{:.2} GB over the empty process)",
+        table.bytes() as f64 / table.len() as f64,
+        table.live_scans(),
+        table.len(),
+        rss_bytes() as f64 / 1e9,
+        (rss_full.saturating_sub(rss_before)) as f64 / 1e9
+    );
+    println!(
+        "  (naive f32 observation + next observation: {} bytes per transition)",
+        2 * (FRAMES * config.laser.beams() + 6) * 4
+    );
+}

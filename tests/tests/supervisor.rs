@@ -1,0 +1,335 @@
+//! The supervisor with real processes: crashes and restarts, Ctrl-C, lockstep reproducibility,
+//! and two runs side by side.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use throng_tests::{Proc, SMALL, TestRun, wait_until};
+
+/// SMALL, with frequent checkpoints and snapshots so crashes lose little.
+fn config() -> String {
+    SMALL
+        .replace("checkpoint_interval = 1000000", "checkpoint_interval = 40")
+        .replace(
+            "snapshot = false",
+            "snapshot = true\nsnapshot_interval = 1.0",
+        )
+}
+
+fn supervisor(run: &TestRun, extra: &[&str]) -> Proc {
+    let mut args = vec!["run", "--actors", "2"];
+    args.extend_from_slice(extra);
+    run.spawn("supervisor", &args, "supervisor")
+}
+
+fn pids(run: &TestRun) -> Value {
+    std::fs::read_to_string(run.run_dir().join("processes.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null)
+}
+
+fn updates(run: &TestRun) -> u64 {
+    run.metrics()
+        .iter()
+        .filter(|r| r["kind"] == "learner")
+        .filter_map(|r| r["updates"].as_u64())
+        .max()
+        .unwrap_or(0)
+}
+
+fn kill9(pid: u64) {
+    // SAFETY: kill(2) on a pid the supervisor reported as its child.
+    unsafe {
+        libc::kill(pid as libc::pid_t, libc::SIGKILL);
+    }
+}
+
+fn stop(run: &TestRun, mut sup: Proc) {
+    sup.signal(libc::SIGINT);
+    let status = sup.wait(Duration::from_secs(120));
+    assert!(
+        status.success(),
+        "supervisor failed: {status}\n{}",
+        sup.log_text()
+    );
+    assert!(
+        run.shm_files().is_empty(),
+        "left in /dev/shm: {:?}",
+        run.shm_files()
+    );
+}
+
+fn log_of(run: &TestRun, role: &str) -> String {
+    std::fs::read_to_string(run.run_dir().join("logs").join(format!("{role}.log")))
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
+    let run = TestRun::new("sup-actor", &config());
+    let sup = supervisor(&run, &[]);
+    assert!(
+        wait_until(Duration::from_secs(180), || updates(&run) >= 40),
+        "no progress:\n{}",
+        sup.log_text()
+    );
+    let old = pids(&run)["actor-0"].as_u64().expect("actor-0 pid");
+    kill9(old);
+    let killed = Instant::now();
+    assert!(
+        wait_until(Duration::from_secs(10), || pids(&run)["actor-0"]
+            .as_u64()
+            .is_some_and(|p| p != old)),
+        "actor-0 was not restarted:\n{}",
+        sup.log_text()
+    );
+    let restart_time = killed.elapsed();
+    assert!(
+        restart_time < Duration::from_secs(2),
+        "restart took {restart_time:?}"
+    );
+    let before = updates(&run);
+    assert!(
+        wait_until(Duration::from_secs(120), || updates(&run) >= before + 40),
+        "the learner stopped updating after the kill"
+    );
+    stop(&run, sup);
+    // The restarted actor waited for weights before acting: it logs both, in that order.
+    let log = log_of(&run, "actor-0");
+    let second_start = log
+        .rfind("waiting for weights")
+        .expect("restarted actor waited");
+    assert!(log[second_start..].contains("acting"), "{log}");
+    let report = run.report("actor-0");
+    assert!(report["weights_loaded"].as_u64().unwrap() >= 1);
+    assert!(report["transitions_sent"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn a_killed_learner_resumes_from_its_checkpoint() {
+    let run = TestRun::new("sup-learner", &config());
+    let sup = supervisor(&run, &[]);
+    assert!(
+        wait_until(Duration::from_secs(180), || updates(&run) >= 100),
+        "no progress:\n{}",
+        sup.log_text()
+    );
+    let old = pids(&run)["learner"].as_u64().expect("learner pid");
+    kill9(old);
+    assert!(wait_until(Duration::from_secs(30), || {
+        pids(&run)["learner"].as_u64().is_some_and(|p| p != old)
+    }));
+    assert!(
+        wait_until(Duration::from_secs(120), || log_of(&run, "learner")
+            .contains("resumed")),
+        "{}",
+        log_of(&run, "learner")
+    );
+    stop(&run, sup);
+    let report = run.report("learner");
+    let resumed_from = report["resumed_from"].as_u64().unwrap();
+    assert!(resumed_from >= 40, "resumed from {resumed_from}");
+    assert!(
+        report["updates"].as_u64().unwrap() > resumed_from,
+        "its counter continued"
+    );
+}
+
+#[test]
+fn a_killed_replay_server_restores_its_snapshot_and_every_transition_is_accounted_for() {
+    let run = TestRun::new("sup-replay", &config());
+    let sup = supervisor(&run, &[]);
+    assert!(
+        wait_until(Duration::from_secs(180), || updates(&run) >= 40),
+        "no progress:\n{}",
+        sup.log_text()
+    );
+    assert!(wait_until(Duration::from_secs(30), || run
+        .run_dir()
+        .join("replay")
+        .join("DONE")
+        .exists()));
+    let old = pids(&run)["replay-server"].as_u64().expect("replay pid");
+    kill9(old);
+    assert!(wait_until(Duration::from_secs(30), || {
+        pids(&run)["replay-server"]
+            .as_u64()
+            .is_some_and(|p| p != old)
+    }));
+    assert!(wait_until(Duration::from_secs(60), || log_of(
+        &run,
+        "replay-server"
+    )
+    .contains("restored the replay snapshot")));
+    let before = updates(&run);
+    assert!(
+        wait_until(Duration::from_secs(120), || updates(&run) >= before + 20),
+        "no progress after the restart"
+    );
+    stop(&run, sup);
+    let sent: u64 = (0..2)
+        .map(|i| {
+            run.report(&format!("actor-{i}"))["transitions_sent"]
+                .as_u64()
+                .unwrap()
+        })
+        .sum();
+    let replay = run.report("replay-server");
+    let rejected: u64 = replay["rejected"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    let stored = replay["inserted"].as_u64().unwrap() + rejected;
+    let dropped = replay["lost"].as_u64().unwrap();
+    assert_eq!(
+        sent,
+        stored + dropped,
+        "sent {sent} = stored {stored} + dropped {dropped}"
+    );
+    assert!(
+        dropped < sent / 2,
+        "most transitions survived ({dropped} of {sent} lost)"
+    );
+}
+
+#[test]
+fn ctrl_c_stops_everything_cleanly_with_a_checkpoint_and_a_snapshot() {
+    let run = TestRun::new("sup-ctrlc", &config());
+    let sup = supervisor(&run, &[]);
+    assert!(
+        wait_until(Duration::from_secs(180), || updates(&run) >= 20),
+        "no progress:\n{}",
+        sup.log_text()
+    );
+    stop(&run, sup);
+    for role in ["replay-server", "learner", "actor-0", "actor-1"] {
+        assert!(
+            run.run_dir()
+                .join("reports")
+                .join(format!("{role}.json"))
+                .exists(),
+            "{role} did not finish"
+        );
+    }
+    assert!(run.run_dir().join("replay").join("DONE").exists());
+    let checkpoints: Vec<_> = std::fs::read_dir(run.run_dir().join("checkpoints"))
+        .unwrap()
+        .collect();
+    assert!(
+        checkpoints
+            .iter()
+            .flatten()
+            .any(|d| d.path().join("DONE").exists())
+    );
+}
+
+/// metrics.jsonl without its wall-clock fields.
+fn deterministic_metrics(run: &TestRun) -> Vec<Value> {
+    run.metrics()
+        .into_iter()
+        .map(|mut r| {
+            if let Some(o) = r.as_object_mut() {
+                o.remove("wall");
+            }
+            r
+        })
+        .collect()
+}
+
+fn final_manifest(run_dir: &Path) -> Vec<u8> {
+    let mut dirs: Vec<_> = std::fs::read_dir(run_dir.join("checkpoints"))
+        .unwrap()
+        .flatten()
+        .map(|d| d.path())
+        .collect();
+    dirs.sort();
+    std::fs::read(dirs.last().expect("a checkpoint").join("MANIFEST")).unwrap()
+}
+
+fn lockstep_run(name: &str, seed: u64) -> (Vec<Value>, Vec<u8>) {
+    let toml = format!(
+        "{}\n[lockstep]\nsteps_per_round = 200\nupdates_per_round = 8\nrounds = 3\n",
+        SMALL.replace("min_size = 200", "min_size = 150")
+    );
+    let run = TestRun::new(name, &toml);
+    let mut sup = supervisor(&run, &["--lockstep", "--seed", &seed.to_string()]);
+    let status = sup.wait(Duration::from_secs(300));
+    assert!(status.success(), "{}", sup.log_text());
+    assert!(run.shm_files().is_empty());
+    (deterministic_metrics(&run), final_manifest(&run.run_dir()))
+}
+
+#[test]
+fn lockstep_runs_with_one_seed_are_byte_identical_and_another_seed_differs() {
+    let (metrics_a, manifest_a) = lockstep_run("lock-a", 7);
+    let (metrics_b, manifest_b) = lockstep_run("lock-b", 7);
+    let (metrics_c, manifest_c) = lockstep_run("lock-c", 8);
+    assert!(
+        metrics_a
+            .iter()
+            .any(|r| r["kind"] == "learner" && r["updates"].as_u64() > Some(0))
+    );
+    let text = |m: &Vec<Value>| {
+        m.iter()
+            .map(|r| r.to_string())
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(
+        text(&metrics_a),
+        text(&metrics_b),
+        "same seed, same metrics"
+    );
+    assert_eq!(
+        manifest_a, manifest_b,
+        "same seed, same final checkpoint (every file's checksum)"
+    );
+    assert_ne!(
+        text(&metrics_a),
+        text(&metrics_c),
+        "another seed, other metrics"
+    );
+    assert_ne!(manifest_a, manifest_c);
+}
+
+#[test]
+fn two_runs_side_by_side_do_not_see_each_other_and_a_duplicate_id_is_refused() {
+    let first = TestRun::new("side-a", &config());
+    let second = TestRun::new("side-b", &config());
+    let a = supervisor(&first, &["--duration", "25"]);
+    let b = supervisor(&second, &["--duration", "25"]);
+    // The same id as a running run is refused.
+    assert!(wait_until(Duration::from_secs(60), || updates(&first) > 0));
+    let mut dup = first.spawn("supervisor", &["run", "--actors", "1"], "duplicate");
+    let status = dup.wait(Duration::from_secs(60));
+    assert!(!status.success());
+    assert!(
+        dup.log_text().contains("already running"),
+        "{}",
+        dup.log_text()
+    );
+    for (run, mut sup) in [(&first, a), (&second, b)] {
+        let status = sup.wait(Duration::from_secs(180));
+        assert!(status.success(), "{}", sup.log_text());
+        let sent: u64 = (0..2)
+            .map(|i| {
+                run.report(&format!("actor-{i}"))["transitions_sent"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .sum();
+        let replay = run.report("replay-server");
+        assert_eq!(
+            replay["received"].as_u64().unwrap(),
+            sent,
+            "{}: transition counts add up",
+            run.run_id
+        );
+        assert_eq!(replay["lost"].as_u64().unwrap(), 0);
+        assert!(run.shm_files().is_empty());
+    }
+}
