@@ -565,7 +565,7 @@ impl Actor {
                     }
                 }
             } else {
-                if vector_steps % poll_every == 0 {
+                if vector_steps.is_multiple_of(poll_every) {
                     self.poll_weights(&weights_sub)?;
                 }
                 self.vector_step(&mut sender, &episodes)?;

@@ -102,9 +102,8 @@ pub fn run(config: &Config, steps: u64, scans: u64) -> SimBench {
     std::hint::black_box(sim.run(&mut env, steps));
     let step_time = start.elapsed().as_secs_f64();
 
-    let (laser, map, discs) = scan_scene(config);
+    let (mut laser, map, discs) = scan_scene(config);
     let mut ranges = vec![0f32; laser.beams()];
-    let mut near = Vec::new();
     let mut rng = Rng::new(0);
     let start = Instant::now();
     for k in 0..scans {
@@ -114,7 +113,6 @@ pub fn run(config: &Config, steps: u64, scans: u64) -> SimBench {
             heading,
             &discs,
             &map,
-            &mut near,
             &mut rng,
             &mut ranges,
         );

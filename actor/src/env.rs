@@ -321,7 +321,6 @@ impl Env {
             self.robot.heading,
             &self.discs,
             self.scenario.map(),
-            &mut self.near,
             &mut self.rng,
             &mut self.scan,
         );

@@ -30,6 +30,8 @@ pub struct Laser {
     dropout: f64,
     /// Unit direction of each beam in the sensor frame.
     directions: Vec<Vec2>,
+    /// Scratch for the map query (kept, so a scan allocates nothing).
+    near: Vec<u32>,
 }
 
 impl Laser {
@@ -51,6 +53,7 @@ impl Laser {
             noise_std: config.noise_std,
             dropout: config.dropout,
             directions,
+            near: Vec::new(),
         }
     }
 
@@ -70,15 +73,14 @@ impl Laser {
     }
 
     /// Scans from `position` with `heading` against `discs` and the map's segments, writing
-    /// one range per beam into `ranges` (metres). `near` is scratch for the map query.
-    /// Noise and dropout, when configured, draw from `rng`.
+    /// one range per beam into `ranges` (metres). Noise and dropout, when configured, draw
+    /// from `rng`.
     pub fn scan(
-        &self,
+        &mut self,
         position: Vec2,
         heading: f64,
         discs: &[Disc],
         map: &StaticMap,
-        near: &mut Vec<u32>,
         rng: &mut Rng,
         ranges: &mut [f32],
     ) {
@@ -93,11 +95,13 @@ impl Laser {
             Vec2::new(cos * d.x + sin * d.y, -sin * d.x + cos * d.y)
         };
 
-        map.near(position, self.max_range, near);
-        for &i in near.iter() {
+        let mut near = std::mem::take(&mut self.near);
+        map.near(position, self.max_range, &mut near);
+        for &i in &near {
             let s = map.segments()[i as usize];
             self.cast_segment(to_sensor(s.a), to_sensor(s.b), best);
         }
+        self.near = near;
         for disc in discs {
             self.cast_disc(to_sensor(disc.center), disc.radius, best);
         }
@@ -260,10 +264,9 @@ mod tests {
     fn beams_match_parry_cast_ray_on_random_scenes() {
         let mut rng = Rng::new(2024);
         let mut ranges = vec![0f32; 360];
-        let mut near = Vec::new();
         for scene in 0..300 {
             let fov = if scene % 3 == 0 { 270.0 } else { 360.0 };
-            let laser = laser(fov);
+            let mut laser = laser(fov);
             // 10 random segments and 20 random discs around the sensor.
             let mut segments = Vec::new();
             for _ in 0..10 {
@@ -285,15 +288,7 @@ mod tests {
                 })
                 .collect();
             let heading = rng.range(-PI, PI);
-            laser.scan(
-                pos,
-                heading,
-                &discs,
-                &map,
-                &mut near,
-                &mut Rng::new(0),
-                &mut ranges,
-            );
+            laser.scan(pos, heading, &discs, &map, &mut Rng::new(0), &mut ranges);
             let expected = oracle(&laser, pos, heading, &discs, &map);
             for (i, (&got, want)) in ranges.iter().zip(&expected).enumerate() {
                 assert!(
@@ -306,7 +301,7 @@ mod tests {
 
     #[test]
     fn an_empty_corridor_reads_the_walls() {
-        let laser = laser(360.0);
+        let mut laser = laser(360.0);
         let map = hallway_map();
         let mut ranges = vec![0f32; 360];
         laser.scan(
@@ -314,7 +309,6 @@ mod tests {
             0.0,
             &[],
             &map,
-            &mut Vec::new(),
             &mut Rng::new(0),
             &mut ranges,
         );
@@ -330,7 +324,7 @@ mod tests {
         let mut config = Config::default().laser;
         config.noise_std = 0.5;
         config.dropout = 0.1;
-        let laser = Laser::new(&config);
+        let mut laser = Laser::new(&config);
         let mut ranges = vec![0f32; 360];
         let mut rng = Rng::new(1);
         laser.scan(
@@ -338,7 +332,6 @@ mod tests {
             0.0,
             &[],
             &hallway_map(),
-            &mut Vec::new(),
             &mut rng,
             &mut ranges,
         );

@@ -1,11 +1,14 @@
 //! The reward: one function, every constant in `[reward]`.
 //!
+//! ```text
 //! r = progress · (metres closed toward the waypoint)
-//!   + arrival                           on reaching the waypoint
-//!   + person_collision / wall_collision on a collision (negative)
-//!   − (discomfort_distance − g) · discomfort_weight   while the edge gap g to the nearest
-//!                                                      person is below discomfort_distance
-//!   + time_penalty                      every step (negative)
+//!   + arrival                            on reaching the waypoint
+//!   + person_collision | wall_collision  on a collision (negative)
+//!   − (discomfort_distance − g) · discomfort_weight
+//!                                        while the edge gap g to the nearest person is
+//!                                        below discomfort_distance
+//!   + time_penalty                       every step (negative)
+//! ```
 //!
 //! A collision costs more than a whole run's progress earns (25 against ~15 m of hallway): a
 //! probe that paid 2.5 per metre against −15 learned to rush.

@@ -58,6 +58,9 @@ pub fn read(csv: &Path) -> Result<(Vec<Row>, u32)> {
     Ok((rows, cores))
 }
 
+/// Reads one figure of a row.
+type Column = fn(&Row) -> f64;
+
 /// Writes the plot of `csv` to `png`.
 pub fn plot(csv: &Path, png: &Path) -> Result<()> {
     use plotters::prelude::*;
@@ -86,7 +89,7 @@ pub fn plot(csv: &Path, png: &Path) -> Result<()> {
         .y_desc("per second (log scale)")
         .draw()
         .context("drawing")?;
-    let series: [(&str, RGBColor, fn(&Row) -> f64); 3] = [
+    let series: [(&str, RGBColor, Column); 3] = [
         ("env steps/s", BLUE, |r| r.env_steps_per_s),
         ("transitions ingested/s", GREEN, |r| r.ingested_per_s),
         ("learner updates/s", RED, |r| r.updates_per_s),

@@ -193,7 +193,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
             .iter()
             .filter(|c| matches!(c.role, Role::Actor(_)))
             .all(|c| c.finished.is_some());
-        if learner_done || (actors_done && !lockstep) || (lockstep && learner_done && actors_done) {
+        if learner_done || (actors_done && !lockstep) {
             tracing::info!("the run's work is done");
             break;
         }
@@ -334,15 +334,15 @@ fn stop_children(children: &mut [Process], forced: &dyn Fn() -> bool) -> Result<
             child.signal(libc::SIGTERM);
         }
         for child in children.iter_mut().filter(|c| stage(&c.role)) {
-            if let Some(status) = child.wait_or_kill(Duration::from_secs(60), forced)? {
-                if !status.success() {
-                    clean = false;
-                    tracing::warn!(
-                        "{} exited with {status} (see {})",
-                        child.role.name(),
-                        child.log().display()
-                    );
-                }
+            if let Some(status) = child.wait_or_kill(Duration::from_secs(60), forced)?
+                && !status.success()
+            {
+                clean = false;
+                tracing::warn!(
+                    "{} exited with {status} (see {})",
+                    child.role.name(),
+                    child.log().display()
+                );
             }
         }
     }

@@ -310,10 +310,11 @@ pub fn prune(root: &Path, keep: usize) {
     };
     let kept: Vec<&PathBuf> = complete.iter().rev().take(keep).copied().collect();
     for dir in &dirs {
-        if dir < &newest && !kept.contains(&dir) {
-            if let Err(e) = std::fs::remove_dir_all(dir) {
-                tracing::warn!("cannot remove old checkpoint {}: {e}", dir.display());
-            }
+        if dir < &newest
+            && !kept.contains(&dir)
+            && let Err(e) = std::fs::remove_dir_all(dir)
+        {
+            tracing::warn!("cannot remove old checkpoint {}: {e}", dir.display());
         }
     }
 }

@@ -116,7 +116,7 @@ impl Dqn {
         self.updates += 1;
 
         // 4. Every C updates, Q̂ ← Q.
-        if self.updates % c.target_update_interval == 0 {
+        if self.updates.is_multiple_of(c.target_update_interval) {
             self.target = self.online.valid();
         }
         UpdateOutput {

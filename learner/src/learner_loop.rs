@@ -378,10 +378,18 @@ impl Learner {
                 let out = self.update(&fetched.batch);
                 self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
                 period.add(&out);
-                if self.state.updates % self.config.learner.publish_interval == 0 {
+                if self
+                    .state
+                    .updates
+                    .is_multiple_of(self.config.learner.publish_interval)
+                {
                     self.publish_weights(&weights_pub)?;
                 }
-                if self.state.updates % self.config.learner.checkpoint_interval == 0 {
+                if self
+                    .state
+                    .updates
+                    .is_multiple_of(self.config.learner.checkpoint_interval)
+                {
                     self.checkpoint()?;
                 }
             }

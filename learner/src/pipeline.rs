@@ -23,7 +23,7 @@ use throng_shared::wire::{SampleRequest, SampleStatus};
 /// What the pipeline hands over.
 pub enum Delivery {
     /// A batch.
-    Batch(Fetched),
+    Batch(Box<Fetched>),
     /// Lockstep: the table is below `replay.min_size` for the requested round.
     NotEnoughData,
 }
@@ -201,7 +201,7 @@ fn fetch_loop(
             batch: host.to_device(&device),
             server_wait,
         };
-        if tx.send(Ok(Delivery::Batch(fetched))).is_err() {
+        if tx.send(Ok(Delivery::Batch(Box::new(fetched)))).is_err() {
             return Ok(());
         }
     }

@@ -99,8 +99,8 @@ fn an_incomplete_or_corrupt_newest_checkpoint_is_skipped() {
 #[test]
 fn updates_are_bitwise_reproducible() {
     let config = config("dqn");
-    let mut host = HostBatch::new(&config);
     let run = |seed| {
+        let mut host = HostBatch::new(&config);
         let dir = run_dir(&format!("repro-{seed}"));
         let mut learner = Learner::new(&config, dir.clone(), false).unwrap();
         let mut losses = Vec::new();
@@ -112,5 +112,6 @@ fn updates_are_bitwise_reproducible() {
         let _ = std::fs::remove_dir_all(dir.root().parent().unwrap());
         (losses, acting(&learner))
     };
-    assert_eq!(run(1), run(1));
+    let first = run(1);
+    assert_eq!(first, run(1));
 }

@@ -59,7 +59,11 @@ impl SyntheticStream {
             action_index: (t % 18) as u32,
             reward: t as f32,
             discount: 0.97,
-            priority: if t % 2 == 0 { 0.5 } else { NO_PRIORITY },
+            priority: if t.is_multiple_of(2) {
+                0.5
+            } else {
+                NO_PRIORITY
+            },
             steps: 3,
         }
     }
