@@ -1,9 +1,9 @@
 //! throng-deploy: the supervisor that runs a training run's processes, and the scaling
-//! experiment's plot.
+//! experiment.
 //!
 //! [`supervisor::run`] starts the replay server, the learner and the actors as [`Process`]es,
 //! shows the run's [`Status`], restarts what crashes and stops everything in order;
-//! [`scaling`] turns the scaling experiment's CSV into a plot.
+//! [`scaling`] runs one timed run per actor count and plots the rates.
 #![deny(missing_docs)]
 
 pub mod process;

@@ -48,7 +48,28 @@ enum Command {
         #[arg(long)]
         bin_dir: Option<PathBuf>,
     },
-    /// Plot a scaling experiment's CSV (written by deploy/scaling.sh).
+    /// Run the scaling experiment: one timed run per actor count, then a CSV and a PNG.
+    Scaling {
+        /// Actor counts to try.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
+        actors: Vec<u32>,
+        /// Seconds per run.
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        /// Run configuration (TOML) laid over the embedded defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override one key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Where scaling.csv and scaling.png go (default: <runs_dir>/scaling-<time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Where the actor, learner and replay-server binaries are (default: beside this one).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+    },
+    /// Plot a scaling experiment's CSV again.
     ScalingPlot {
         /// The CSV.
         csv: PathBuf,
@@ -96,28 +117,69 @@ fn run(cli: Cli) -> Result<i32> {
                     config.services.max_actors
                 );
             }
-            let bin_dir = match bin_dir {
-                Some(dir) => dir,
-                None => std::env::current_exe()
-                    .context("locating the supervisor binary")?
-                    .parent()
-                    .map(PathBuf::from)
-                    .context("the supervisor binary has no directory")?,
-            };
             let launch = supervisor::Launch {
                 run_id: run_id.unwrap_or_else(|| supervisor::default_run_id(&config)),
                 config,
                 actors,
                 duration: duration.map(Duration::from_secs_f64),
-                bin_dir,
+                bin_dir: resolve_bin_dir(bin_dir)?,
             };
             let outcome = supervisor::run(&launch)?;
             Ok(if outcome.clean { 0 } else { 1 })
+        }
+        Command::Scaling {
+            actors,
+            duration,
+            config,
+            overrides,
+            out,
+            bin_dir,
+        } => {
+            let config = Config::load(config.as_deref(), &overrides)?;
+            config
+                .validate()
+                .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
+            if actors.is_empty() || actors.iter().any(|&n| n == 0) {
+                anyhow::bail!("--actors must list positive counts, e.g. 1,2,4,8");
+            }
+            if duration <= 0.0 {
+                anyhow::bail!("--duration must be positive");
+            }
+            let prefix = format!("scaling-{}", supervisor::default_run_id(&config));
+            let out = out.unwrap_or_else(|| config.run.runs_dir.join(&prefix));
+            let base = supervisor::Launch {
+                run_id: prefix.clone(),
+                config,
+                actors: 1,
+                duration: None,
+                bin_dir: resolve_bin_dir(bin_dir)?,
+            };
+            scaling::experiment(
+                &base,
+                &actors,
+                Duration::from_secs_f64(duration),
+                &prefix,
+                &out,
+            )?;
+            println!("wrote {0}/scaling.csv and {0}/scaling.png", out.display());
+            Ok(0)
         }
         Command::ScalingPlot { csv, png } => {
             scaling::plot(&csv, &png)?;
             println!("wrote {}", png.display());
             Ok(0)
         }
+    }
+}
+
+/// `--bin-dir`, or the directory of this binary.
+fn resolve_bin_dir(bin_dir: Option<PathBuf>) -> Result<PathBuf> {
+    match bin_dir {
+        Some(dir) => Ok(dir),
+        None => std::env::current_exe()
+            .context("locating the supervisor binary")?
+            .parent()
+            .map(PathBuf::from)
+            .context("the supervisor binary has no directory"),
     }
 }

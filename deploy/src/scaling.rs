@@ -1,9 +1,87 @@
-//! The scaling experiment's plot: env steps/s, transitions ingested/s and learner updates/s
-//! against the number of actors, from the CSV `deploy/scaling.sh` writes.
+//! The scaling experiment: one timed run per actor count, then a CSV and a plot of env
+//! steps/s, transitions ingested/s and learner updates/s against the number of actors.
 
 use std::path::Path;
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use throng_shared::run::RunDir;
+
+use crate::supervisor::{self, Launch};
+
+/// CSV header of [`Row`]s, plus the machine's core count.
+const HEADER: &str = "actors,env_steps_per_s,ingested_per_s,updates_per_s,cores";
+
+/// Runs `base` for `duration` once per entry of `actor_counts` (run ids `<prefix>-a<N>`) and
+/// writes `<out>/scaling.csv` and `<out>/scaling.png`. Rates are totals over the run's
+/// duration, start-up included, as a user would see them.
+pub fn experiment(
+    base: &Launch,
+    actor_counts: &[u32],
+    duration: Duration,
+    prefix: &str,
+    out: &Path,
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let csv = out.join("scaling.csv");
+    let mut text = format!("{HEADER}\n");
+    for &actors in actor_counts {
+        let launch = Launch {
+            run_id: format!("{prefix}-a{actors}"),
+            actors,
+            duration: Some(duration),
+            ..base.clone()
+        };
+        eprintln!("scaling: {actors} actor(s) for {} s", duration.as_secs());
+        let outcome = supervisor::run(&launch)?;
+        if crate::signals::received() > 0 {
+            bail!(
+                "interrupted; {} holds the rows measured so far",
+                csv.display()
+            );
+        }
+        if !outcome.clean {
+            bail!("the run with {actors} actor(s) did not end cleanly; see its logs");
+        }
+        let row = measure(&launch, duration)?;
+        eprintln!(
+            "scaling: {actors} actor(s): {:.0} env steps/s, {:.0} ingested/s, {:.1} updates/s",
+            row.env_steps_per_s, row.ingested_per_s, row.updates_per_s
+        );
+        text.push_str(&format!(
+            "{},{:.1},{:.1},{:.2},{cores}\n",
+            row.actors, row.env_steps_per_s, row.ingested_per_s, row.updates_per_s
+        ));
+        // Written after every run, so an interrupted experiment keeps what it measured.
+        throng_shared::run::write_atomic(&csv, text.as_bytes())
+            .with_context(|| format!("writing {}", csv.display()))?;
+    }
+    plot(&csv, &out.join("scaling.png"))
+}
+
+/// The rates of a finished run, from its processes' reports.
+fn measure(launch: &Launch, duration: Duration) -> Result<Row> {
+    let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
+    let report = |name: &str| -> Result<serde_json::Value> {
+        let path = run_dir.report_file(name);
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    };
+    let field = |v: &serde_json::Value, key: &str| v[key].as_u64().unwrap_or(0) as f64;
+    let mut env_steps = 0.0;
+    for i in 0..launch.actors {
+        env_steps += field(&report(&format!("actor-{i}"))?, "env_steps");
+    }
+    let secs = duration.as_secs_f64();
+    Ok(Row {
+        actors: launch.actors,
+        env_steps_per_s: env_steps / secs,
+        ingested_per_s: field(&report("replay-server")?, "received") / secs,
+        updates_per_s: field(&report("learner")?, "updates") / secs,
+    })
+}
 
 /// One row of the CSV.
 #[derive(Debug, Clone, PartialEq)]
@@ -18,7 +96,7 @@ pub struct Row {
     pub updates_per_s: f64,
 }
 
-/// Reads the CSV (header `actors,env_steps_per_s,ingested_per_s,updates_per_s,cores`).
+/// Reads a CSV written by [`experiment`].
 pub fn read(csv: &Path) -> Result<(Vec<Row>, u32)> {
     let text =
         std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;

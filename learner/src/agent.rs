@@ -61,7 +61,11 @@ impl Agent {
 
     /// Writes the acting network as safetensors, loadable outside throng.
     pub fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
-        let mut store = SafetensorsStore::from_file(path);
+        // burn's default metadata is a hash map written in random order; one entry keeps the
+        // file a function of the weights.
+        let mut store = SafetensorsStore::from_file(path)
+            .clear_metadata()
+            .metadata("producer", "throng");
         let result = match self {
             Agent::Dqn(a) => a.acting_network().save_into(&mut store),
             Agent::Ddpg(a) => a.acting_network().save_into(&mut store),

@@ -120,12 +120,14 @@ impl CheckpointWriter {
         name: &str,
         optimizer: &ModuleOptimizer,
     ) -> Result<(), CheckpointError> {
+        let record = |message: String| CheckpointError::Record {
+            path: self.dir.join(name),
+            message,
+        };
         let bytes = optimizer
             .into_bytes()
-            .map_err(|e| CheckpointError::Record {
-                path: self.dir.join(name),
-                message: format!("{e:?}"),
-            })?;
+            .map_err(|e| record(format!("{e:?}")))?;
+        let bytes = sorted_burnpack(bytes).map_err(|e| record(format!("{e:?}")))?;
         self.bytes(name, &bytes)
     }
 
@@ -317,6 +319,25 @@ pub fn prune(root: &Path, keep: usize) {
             tracing::warn!("cannot remove old checkpoint {}: {e}", dir.display());
         }
     }
+}
+
+/// burn writes an optimiser's tensors in hash-map order, so two equal states give different
+/// bytes; rewritten sorted by name, the file is a function of the state alone (lockstep runs
+/// compare checkpoints byte for byte). Loading does not depend on the order.
+fn sorted_burnpack(bytes: Bytes) -> Result<Bytes, burn_pack::Error> {
+    let reader = burn_pack::Reader::from_bytes(bytes)?;
+    let scalars = reader.scalars().clone();
+    let metadata = reader.metadata().clone();
+    let mut tensors = reader.into_tensors()?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (key, value) in &scalars {
+        writer = writer.with_scalar(key, *value);
+    }
+    for (key, value) in &metadata {
+        writer = writer.with_metadata(key, value);
+    }
+    writer.into_bytes()
 }
 
 #[cfg(test)]

@@ -134,6 +134,7 @@ fn fetch_loop(
     let device = device(config.learner.backend);
     let mut host = HostBatch::new(config);
     let batch_size = config.batch_size() as u32;
+    let response_timeout = Duration::from_secs_f64(config.services.send_timeout);
     'request: while !stop.load(Ordering::Relaxed) {
         let demand = match demands {
             Some(rx) => match rx.recv_timeout(Duration::from_millis(50)) {
@@ -166,8 +167,11 @@ fn fetch_loop(
                 if stop.load(Ordering::Relaxed) {
                     return Ok(());
                 }
-                if pending.number_of_server_connections() == 0 {
-                    // No replay server (yet, or it is restarting): ask again shortly.
+                // No replay server (yet, or it is restarting), or one that died holding the
+                // request (a live one answers at once): ask again shortly.
+                if pending.number_of_server_connections() == 0
+                    || attempt.elapsed() >= response_timeout
+                {
                     break None;
                 }
                 std::thread::sleep(Duration::from_micros(20));

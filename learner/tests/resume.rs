@@ -109,8 +109,11 @@ fn updates_are_bitwise_reproducible() {
             let batch = host.to_device(&device(config.learner.backend));
             losses.push(learner.update(&batch).loss.to_bits());
         }
+        // Every file of the checkpoint, by its checksum in the MANIFEST.
+        let checkpoint = learner.checkpoint().unwrap();
+        let manifest = std::fs::read(checkpoint.join("MANIFEST")).unwrap();
         let _ = std::fs::remove_dir_all(dir.root().parent().unwrap());
-        (losses, acting(&learner))
+        (losses, acting(&learner), manifest)
     };
     let first = run(1);
     assert_eq!(first, run(1));

@@ -53,6 +53,23 @@ impl<T: Clone> BlockVec<T> {
         self.len += 1;
     }
 
+    /// Appends `values`, with one `make_mut` (an atomic operation) per block touched rather
+    /// than per element.
+    pub fn extend_from_slice(&mut self, mut values: &[T]) {
+        while !values.is_empty() {
+            if self.len == self.blocks.len() * self.block_len {
+                self.blocks
+                    .push(Arc::new(Vec::with_capacity(self.block_len)));
+            }
+            let last = self.blocks.len() - 1;
+            let block = Arc::make_mut(&mut self.blocks[last]);
+            let n = values.len().min(self.block_len - block.len());
+            block.extend_from_slice(&values[..n]);
+            self.len += n;
+            values = &values[n..];
+        }
+    }
+
     /// Element `i`.
     pub fn get(&self, i: usize) -> &T {
         &self.blocks[i / self.block_len][i % self.block_len]
@@ -135,6 +152,21 @@ mod tests {
         // Only the written block was copied: the others are still shared.
         assert!(Arc::ptr_eq(&v.blocks[1], &frozen.blocks[1]));
         assert!(!Arc::ptr_eq(&v.blocks[0], &frozen.blocks[0]));
+    }
+
+    #[test]
+    fn extending_fills_blocks_across_their_boundaries() {
+        let mut v = BlockVec::new(4);
+        v.push(0);
+        let frozen = v.clone();
+        v.extend_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8, 9]);
+        assert_eq!(
+            v.iter().copied().collect::<Vec<_>>(),
+            (0..10).collect::<Vec<_>>()
+        );
+        assert_eq!(v.len(), 10);
+        assert_eq!(v.blocks.len(), 3);
+        assert_eq!(frozen.iter().copied().collect::<Vec<_>>(), vec![0]);
     }
 
     #[test]

@@ -1,124 +1,164 @@
 //! A sum tree with a min tree over the same leaves, in f64: O(log n) update, prefix-sum
 //! search and minimum, for prioritized sampling (Schaul et al. 2016).
 //!
+//! The trees are 8-ary: a node's 8 children are 64 contiguous bytes, one cache line, so a
+//! search or an update over a million leaves touches 7 lines per tree instead of the 20 of a
+//! binary tree (at that size the deep levels are not in cache, and the misses are the cost).
+//!
 //! Internal nodes are recomputed from their children on every update (never adjusted by a
 //! delta), so rounding does not accumulate; still, [`SumTree::repair_drift`] compares the root
 //! with an exact (compensated) sum of the leaves and rebuilds the tree when they disagree, as
 //! Reverb does, because a long-running server must not trust that invariant blindly.
 
+/// Children per node.
+const FANOUT: usize = 8;
+
 /// Leaves `0..capacity` with values ≥ 0; an empty leaf is 0 (and +∞ in the min tree).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SumTree {
-    size: usize,
-    sum: Vec<f64>,
-    min: Vec<f64>,
+    /// Levels from the root (one node) down to the leaves; every level below the root holds
+    /// a whole number of sibling groups.
+    sum: Vec<Vec<f64>>,
+    min: Vec<Vec<f64>>,
 }
 
 impl SumTree {
     /// A tree of `capacity` empty leaves.
     pub fn new(capacity: usize) -> Self {
-        let size = capacity.max(1).next_power_of_two();
+        let mut sizes = vec![capacity.max(1).next_multiple_of(FANOUT)];
+        while sizes[0] > FANOUT {
+            sizes.insert(0, (sizes[0] / FANOUT).next_multiple_of(FANOUT));
+        }
+        sizes.insert(0, 1);
         Self {
-            size,
-            sum: vec![0.0; 2 * size],
-            min: vec![f64::INFINITY; 2 * size],
+            sum: sizes.iter().map(|&n| vec![0.0; n]).collect(),
+            min: sizes.iter().map(|&n| vec![f64::INFINITY; n]).collect(),
         }
     }
 
-    /// Number of leaves the tree can hold (a power of two ≥ the requested capacity).
+    /// Number of leaves the tree holds (≥ the requested capacity).
     pub fn size(&self) -> usize {
-        self.size
+        self.leaves().len()
+    }
+
+    /// Bytes the two trees occupy.
+    pub fn bytes(&self) -> usize {
+        2 * 8 * self.sum.iter().map(Vec::len).sum::<usize>()
     }
 
     /// The value of leaf `i`.
     pub fn get(&self, i: usize) -> f64 {
-        self.sum[self.size + i]
+        self.leaves()[i]
     }
 
     /// Sets leaf `i` to `value` (0 empties it).
     pub fn set(&mut self, i: usize, value: f64) {
         debug_assert!(value >= 0.0 && value.is_finite(), "priority {value}");
-        let mut node = self.size + i;
-        self.sum[node] = value;
-        self.min[node] = if value > 0.0 { value } else { f64::INFINITY };
-        while node > 1 {
-            node /= 2;
-            self.sum[node] = self.sum[2 * node] + self.sum[2 * node + 1];
-            self.min[node] = self.min[2 * node].min(self.min[2 * node + 1]);
+        let leaf = self.sum.len() - 1;
+        self.sum[leaf][i] = value;
+        self.min[leaf][i] = if value > 0.0 { value } else { f64::INFINITY };
+        let mut node = i;
+        for level in (0..leaf).rev() {
+            node /= FANOUT;
+            self.recompute(level, node);
         }
+    }
+
+    /// Recomputes node `node` of `level` from its children.
+    fn recompute(&mut self, level: usize, node: usize) {
+        let children = FANOUT * node..FANOUT * (node + 1);
+        self.sum[level][node] = self.sum[level + 1][children.clone()].iter().sum();
+        self.min[level][node] = self.min[level + 1][children]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
     }
 
     /// Sum of all leaves.
     pub fn total(&self) -> f64 {
-        self.sum[1]
+        self.sum[0][0]
     }
 
     /// Smallest non-empty leaf (+∞ when all are empty).
     pub fn min(&self) -> f64 {
-        self.min[1]
+        self.min[0][0]
     }
 
     /// The leaf where the running sum passes `mass` ∈ [0, total): leaf i is found with
     /// probability value_i / total when `mass` is uniform.
     pub fn find(&self, mass: f64) -> usize {
         let mut mass = mass;
-        let mut node = 1;
-        while node < self.size {
-            let left = 2 * node;
-            if mass < self.sum[left] || self.sum[left + 1] == 0.0 {
-                node = left;
-            } else {
-                mass -= self.sum[left];
-                node = left + 1;
+        let mut node = 0;
+        for level in &self.sum[1..] {
+            let first = FANOUT * node;
+            let children = &level[first..first + FANOUT];
+            // Rounding can leave mass past the last child; then the last non-empty one.
+            let mut chosen = None;
+            let mut last_non_empty = 0;
+            for (c, &v) in children.iter().enumerate() {
+                if v > 0.0 {
+                    last_non_empty = c;
+                    if mass < v {
+                        chosen = Some(c);
+                        break;
+                    }
+                    mass -= v;
+                }
             }
+            node = first
+                + chosen.unwrap_or_else(|| {
+                    // Keep the mass past the end, so the walk ends on the last non-empty leaf.
+                    mass = children[last_non_empty];
+                    last_non_empty
+                });
         }
-        // Rounding can walk into an empty leaf at the very end; step back to a non-empty one.
-        let mut leaf = node - self.size;
-        while self.sum[self.size + leaf] == 0.0 && leaf > 0 {
-            leaf -= 1;
-        }
-        leaf
+        node
     }
 
     /// Compares the root with the compensated sum of the leaves and rebuilds every internal
     /// node when they differ by more than `tolerance` (relative). Returns whether it rebuilt.
     pub fn repair_drift(&mut self, tolerance: f64) -> bool {
-        let exact = neumaier_sum(&self.sum[self.size..]);
+        let exact = neumaier_sum(self.leaves());
         let root = self.total();
         let scale = exact.abs().max(f64::MIN_POSITIVE);
         if (root - exact).abs() / scale <= tolerance {
             return false;
         }
-        for node in (1..self.size).rev() {
-            self.sum[node] = self.sum[2 * node] + self.sum[2 * node + 1];
-            self.min[node] = self.min[2 * node].min(self.min[2 * node + 1]);
-        }
+        self.rebuild();
         true
+    }
+
+    /// Recomputes every internal node from the leaves.
+    fn rebuild(&mut self) {
+        for level in (0..self.sum.len() - 1).rev() {
+            // Padding nodes past the last sibling group below have no children (and stay 0).
+            for node in 0..self.sum[level + 1].len() / FANOUT {
+                self.recompute(level, node);
+            }
+        }
     }
 
     /// Every leaf value, in order (`size()` of them).
     pub fn leaves(&self) -> &[f64] {
-        &self.sum[self.size..]
+        self.sum.last().map_or(&[], Vec::as_slice)
     }
 
     /// A tree with these leaves (as saved by [`SumTree::leaves`]).
     pub fn from_leaves(capacity: usize, leaves: &[f64]) -> Self {
         let mut tree = Self::new(capacity);
-        for (i, &v) in leaves.iter().enumerate().take(tree.size) {
-            tree.sum[tree.size + i] = v;
-            tree.min[tree.size + i] = if v > 0.0 { v } else { f64::INFINITY };
+        let leaf = tree.sum.len() - 1;
+        for (i, &v) in leaves.iter().enumerate().take(tree.size()) {
+            tree.sum[leaf][i] = v;
+            tree.min[leaf][i] = if v > 0.0 { v } else { f64::INFINITY };
         }
-        for node in (1..tree.size).rev() {
-            tree.sum[node] = tree.sum[2 * node] + tree.sum[2 * node + 1];
-            tree.min[node] = tree.min[2 * node].min(tree.min[2 * node + 1]);
-        }
+        tree.rebuild();
         tree
     }
 
     /// Overwrites the root, for tests of the drift guard.
     #[cfg(test)]
     fn perturb_root(&mut self, factor: f64) {
-        self.sum[1] *= factor;
+        self.sum[0][0] *= factor;
     }
 }
 
@@ -158,6 +198,28 @@ mod tests {
         assert_eq!(tree.find(4.0), 3);
         assert_eq!(tree.find(6.0), 4);
         assert_eq!(tree.find(9.999_999), 4);
+    }
+
+    #[test]
+    fn a_tree_of_several_levels_finds_every_leaf_by_its_prefix_sum() {
+        // 700 leaves: 3 levels below the root; every leaf 1.0 except a few empty ones.
+        let mut tree = SumTree::new(700);
+        let mut prefix = Vec::new();
+        let mut total = 0.0;
+        for i in 0..700 {
+            let v = if i % 97 == 5 { 0.0 } else { 1.0 };
+            tree.set(i, v);
+            prefix.push((total, v));
+            total += v;
+        }
+        assert_eq!(tree.total(), total);
+        for (i, &(start, v)) in prefix.iter().enumerate() {
+            if v > 0.0 {
+                assert_eq!(tree.find(start + 0.5), i);
+            }
+        }
+        // Mass at the very end (rounding) lands on the last non-empty leaf.
+        assert_eq!(tree.find(total * 1.0000001), 699);
     }
 
     #[test]

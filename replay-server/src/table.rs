@@ -118,9 +118,7 @@ impl ScanStore {
             }
             None => {
                 let entry = self.refs.len() as u32;
-                for &r in ranges {
-                    self.data.push(r);
-                }
+                self.data.extend_from_slice(ranges);
                 self.ids.push(id);
                 self.refs.push(0);
                 entry
@@ -253,7 +251,7 @@ impl Table {
 
     /// Bytes the table holds (storage, tree and index).
     pub fn bytes(&self) -> usize {
-        self.slots.bytes() + self.scans.bytes() + self.tree.size() * 2 * 2 * 8
+        self.slots.bytes() + self.scans.bytes() + self.tree.bytes()
     }
 
     /// Scan-store entries in use.

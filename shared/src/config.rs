@@ -1106,6 +1106,22 @@ mod tests {
     }
 
     #[test]
+    fn every_shipped_config_loads_and_validates() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/configs");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let config = Config::load(Some(&path), &[])
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            config
+                .validate()
+                .unwrap_or_else(|(k, m)| panic!("{}: `{k}` {m}", path.display()));
+            seen += 1;
+        }
+        assert!(seen >= 2, "default.toml and ddpg.toml at least");
+    }
+
+    #[test]
     fn a_partial_file_changes_only_its_keys() {
         let config = Config::from_toml("[laser]\nmax_range = 5\n", "user.toml").unwrap();
         assert_eq!(config.laser.max_range, 5.0);

@@ -10,7 +10,7 @@
 //! of its own and its generic fallback costs 6–7 forwards; unfold + matmul trains about twice
 //! as fast on these small networks (../shared/API-NOTES.md).
 
-use burn::module::{Module, ModuleMapper, Param};
+use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, tanh};
@@ -301,7 +301,10 @@ pub fn initialize<M: Module>(module: M, rng: &mut Rng) -> M {
     }
     impl ModuleMapper for Initializer<'_> {
         fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-            let (id, tensor, mapper) = param.consume();
+            // burn draws parameter ids from the OS; seeded ones keep checkpoints (the
+            // optimiser state is keyed by them) a function of the seed.
+            let (_, tensor, mapper) = param.consume();
+            let id = ParamId::from(self.rng.next_u64());
             let shape = tensor.shape();
             let dims = shape.dims::<D>();
             if D >= 2 {

@@ -46,10 +46,13 @@ impl TestRun {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("creating the test directory");
         let config = dir.join("config.toml");
-        let text = format!(
-            "{toml}\n[run]\nruns_dir = \"{}\"\n",
-            dir.join("runs").display()
-        );
+        let runs_dir = format!("runs_dir = \"{}\"\n", dir.join("runs").display());
+        // A [run] table may appear once: join it if the caller has one.
+        let text = if toml.contains("[run]\n") {
+            toml.replacen("[run]\n", &format!("[run]\n{runs_dir}"), 1)
+        } else {
+            format!("{toml}\n[run]\n{runs_dir}")
+        };
         std::fs::write(&config, text).expect("writing the test config");
         Self {
             run_id,
@@ -224,4 +227,6 @@ publish_interval = 5
 report_interval = 1.0
 checkpoint_interval = 1000000
 eval_interval = 0
+[curriculum]
+stages = []
 "#;

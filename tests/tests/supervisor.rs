@@ -240,17 +240,17 @@ fn deterministic_metrics(run: &TestRun) -> Vec<Value> {
         .collect()
 }
 
-fn final_manifest(run_dir: &Path) -> Vec<u8> {
+fn final_manifest(run_dir: &Path) -> String {
     let mut dirs: Vec<_> = std::fs::read_dir(run_dir.join("checkpoints"))
         .unwrap()
         .flatten()
         .map(|d| d.path())
         .collect();
     dirs.sort();
-    std::fs::read(dirs.last().expect("a checkpoint").join("MANIFEST")).unwrap()
+    std::fs::read_to_string(dirs.last().expect("a checkpoint").join("MANIFEST")).unwrap()
 }
 
-fn lockstep_run(name: &str, seed: u64) -> (Vec<Value>, Vec<u8>) {
+fn lockstep_run(name: &str, seed: u64) -> (Vec<Value>, String) {
     let toml = format!(
         "{}\n[lockstep]\nsteps_per_round = 200\nupdates_per_round = 8\nrounds = 3\n",
         SMALL.replace("min_size = 200", "min_size = 150")
@@ -265,9 +265,11 @@ fn lockstep_run(name: &str, seed: u64) -> (Vec<Value>, Vec<u8>) {
 
 #[test]
 fn lockstep_runs_with_one_seed_are_byte_identical_and_another_seed_differs() {
-    let (metrics_a, manifest_a) = lockstep_run("lock-a", 7);
-    let (metrics_b, manifest_b) = lockstep_run("lock-b", 7);
-    let (metrics_c, manifest_c) = lockstep_run("lock-c", 8);
+    // One after another in the same place (run id and runs_dir are part of the resolved
+    // config a checkpoint holds), so only the seed can tell them apart.
+    let (metrics_a, manifest_a) = lockstep_run("lock", 7);
+    let (metrics_b, manifest_b) = lockstep_run("lock", 7);
+    let (metrics_c, manifest_c) = lockstep_run("lock", 8);
     assert!(
         metrics_a
             .iter()

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The scaling experiment: one timed training run per actor count, then a CSV and a PNG plot of
+# env steps/s, transitions ingested/s and learner updates/s against the number of actors.
+#
+#   deploy/scaling.sh --actors 1,2,4,8 --duration 60 [--config FILE] [--set KEY=VALUE] [--out DIR]
+#
+# Writes DIR/scaling.csv and DIR/scaling.png (default DIR: runs/scaling-<time>); every run's
+# own directory is kept under runs/ as well.
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "scaling.sh: cargo not found; install Rust from https://rustup.rs" >&2
+  exit 1
+fi
+if ! cargo build --release --quiet --workspace --bins; then
+  echo "scaling.sh: the release build failed" >&2
+  exit 1
+fi
+
+exec "$root/target/release/supervisor" scaling "$@"

@@ -1,0 +1,61 @@
+//! The supervisor binary refuses bad input with a message that says what is wrong, before it
+//! starts anything.
+
+use std::process::Command;
+
+fn supervisor(args: &[&str]) -> (bool, String) {
+    let output = Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        output.status.success(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn zero_actors_is_refused() {
+    let (ok, stderr) = supervisor(&["run", "--actors", "0", "--run-id", "cli-zero"]);
+    assert!(!ok);
+    assert!(stderr.contains("--actors must be in 1..="), "{stderr}");
+}
+
+#[test]
+fn a_bad_config_key_is_named_with_its_file() {
+    let dir = std::env::temp_dir().join(format!("throng-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.toml");
+    std::fs::write(&file, "[replay]\ncapacity = \"lots\"\n").unwrap();
+    let (ok, stderr) = supervisor(&[
+        "run",
+        "--config",
+        file.to_str().unwrap(),
+        "--run-id",
+        "cli-bad",
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("replay.capacity") && stderr.contains("bad.toml"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_malformed_scaling_csv_is_refused_with_its_line() {
+    let dir = std::env::temp_dir().join(format!("throng-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("scaling.csv");
+    std::fs::write(
+        &csv,
+        "actors,env_steps_per_s,ingested_per_s,updates_per_s,cores\n1,100,100,fast,2\n",
+    )
+    .unwrap();
+    let png = dir.join("scaling.png");
+    let (ok, stderr) = supervisor(&["scaling-plot", csv.to_str().unwrap(), png.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(stderr.contains("scaling.csv:2: column 4"), "{stderr}");
+    assert!(!png.exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}

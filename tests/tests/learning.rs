@@ -1,0 +1,104 @@
+//! Learning, for real and in CI: on a trivial scenario (an empty hallway, a short segment) a
+//! short lockstep run of DQN, and one of DDPG, each gives a greedy policy that reaches the
+//! waypoint far more often than the random policy does. Lockstep makes the runs reproducible,
+//! so these tests cannot pass or fail by luck of scheduling.
+
+use std::time::Duration;
+
+use serde_json::Value;
+use throng_tests::{SMALL, TestRun, bin_dir};
+
+/// SMALL on an empty, short hallway, with a fast learning rate and a short exploration decay;
+/// rounds of 200 env steps (4 environments) and 50 updates; the test sets the number of
+/// rounds. DDPG is the more seed-sensitive of the two here (at 6000 updates, greedy success
+/// ranged 0.16–1.0 over seeds 1–3 when this was tuned); lockstep makes seed 1 reproducible.
+const TRIVIAL: &str = r#"
+[scenario]
+pedestrians = 0
+[scenario.hallway]
+length = 8.0
+start_margin = 1.0
+goal_distance_min = 3.0
+goal_distance_max = 4.0
+lateral_offset_max = 0.5
+[episode]
+max_time = 12.0
+[exploration]
+schedule = "linear"
+linear_start = 1.0
+linear_end = 0.05
+linear_steps = 2500
+[lockstep]
+steps_per_round = 200
+updates_per_round = 50
+"#;
+
+/// Greedy evaluation of `policy` on 50 seeded episodes of the run's scenario.
+fn evaluate(run: &TestRun, policy: &str) -> Value {
+    let output = std::process::Command::new(bin_dir().join("actor"))
+        .args(["eval", "--policy", policy, "--episodes", "50", "--json"])
+        .args(["--config", run.config.to_str().expect("utf-8 path")])
+        .output()
+        .expect("running actor eval");
+    assert!(
+        output.status.success(),
+        "actor eval failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("eval prints JSON")
+}
+
+/// Trains `algorithm` for `rounds` lockstep rounds on the trivial scenario and returns the
+/// (learned, random) success rates.
+fn learned_and_random_success(algorithm: &str, rounds: u32) -> (f64, f64) {
+    let small = SMALL
+        .replace("[scenario]\npedestrians = 2\n", "")
+        .replace("[dqn]\n", "[dqn]\nlearning_rate = 5e-4\n")
+        .replace(
+            "target_update_interval = 50",
+            "target_update_interval = 200",
+        )
+        .replace(
+            "[ddpg]\n",
+            "[ddpg]\nactor_learning_rate = 1e-3\nn_step = 3\ntau = 0.01\nou_decay_steps = 3000\n",
+        )
+        .replace("envs = 2", "envs = 4");
+    let toml = format!("{small}\n{TRIVIAL}rounds = {rounds}\n[run]\nalgorithm = \"{algorithm}\"\n");
+    let run = TestRun::new(&format!("learn-{algorithm}"), &toml);
+    let mut sup = run.spawn(
+        "supervisor",
+        &["run", "--actors", "1", "--lockstep", "--seed", "1"],
+        "supervisor",
+    );
+    let status = sup.wait(Duration::from_secs(600));
+    assert!(status.success(), "training failed:\n{}", sup.log_text());
+
+    let run_dir = run.run_dir();
+    let learned = evaluate(&run, run_dir.to_str().expect("utf-8 path"));
+    let random = evaluate(&run, "random");
+    let rate = |v: &Value| v["success_rate"].as_f64().expect("a success rate");
+    eprintln!(
+        "{algorithm}: greedy success {:.2}, random {:.2}",
+        rate(&learned),
+        rate(&random)
+    );
+    (rate(&learned), rate(&random))
+}
+
+#[test]
+fn dqn_learns_the_empty_hallway_and_beats_random() {
+    let (learned, random) = learned_and_random_success("dqn", 80);
+    assert!(
+        learned >= random + 0.4,
+        "DQN greedy success {learned:.2} vs random {random:.2}"
+    );
+}
+
+#[test]
+fn ddpg_learns_the_empty_hallway_and_beats_random() {
+    let (learned, random) = learned_and_random_success("ddpg", 120);
+    assert!(
+        learned >= random + 0.4,
+        "DDPG greedy success {learned:.2} vs random {random:.2}"
+    );
+}
