@@ -139,7 +139,7 @@ fn run(cli: Cli) -> Result<i32> {
             config
                 .validate()
                 .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
-            if actors.is_empty() || actors.iter().any(|&n| n == 0) {
+            if actors.is_empty() || actors.contains(&0) {
                 anyhow::bail!("--actors must list positive counts, e.g. 1,2,4,8");
             }
             if duration <= 0.0 {

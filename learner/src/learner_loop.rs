@@ -299,8 +299,9 @@ impl Learner {
             }
             while let Some(sample) = evaluations.receive().context("receiving evaluations")? {
                 let result = *sample.payload();
-                metrics.write(&eval_record(&result))?;
-                plots.add_eval(&result);
+                let record = eval_record(&result);
+                metrics.write(&record)?;
+                plots.add_eval(&record);
                 self.advance_curriculum(&result);
             }
             if lockstep.enabled {
@@ -407,6 +408,7 @@ impl Learner {
                 );
                 metrics.write(&record)?;
                 metrics.flush()?;
+                plots.add_learner(&record);
                 let _ = status_pub.send_copy(LearnerStatus {
                     updates: self.state.updates,
                     weights_version: self.state.weights_version,

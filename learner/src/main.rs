@@ -2,8 +2,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use throng_learner::plots::Plots;
 use throng_learner::{Learner, bench};
 use throng_shared::config::Algorithm;
 use throng_shared::run::RunDir;
@@ -40,6 +41,11 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
+    /// Draw a run's learning curves (plots/learning_curves.png) from its metrics.jsonl.
+    Plot {
+        /// The run directory (runs/<run-id>).
+        run_dir: PathBuf,
+    },
     /// Time one update of the configured network (DQN and DDPG) on a synthetic batch.
     Bench {
         /// Configuration (TOML) laid over the defaults.
@@ -61,6 +67,7 @@ enum Command {
 }
 
 fn main() {
+    keep_freed_buffers();
     throng_shared::logging::init("learner");
     if let Err(e) = run(Cli::parse()) {
         tracing::error!("{e:#}");
@@ -88,6 +95,22 @@ fn run(cli: Cli) -> Result<()> {
             let result = Learner::new(&config, run_dir, resume)?.run(&ns);
             throng_shared::services::remove_run_files_if_last(&ns);
             result?;
+            Ok(())
+        }
+        Command::Plot { run_dir } => {
+            let metrics = run_dir.join("metrics.jsonl");
+            let plots = Plots::from_metrics(run_dir.join("plots"), &metrics)
+                .with_context(|| format!("reading {}", metrics.display()))?;
+            anyhow::ensure!(
+                !plots.is_empty(),
+                "{} holds no learner records yet",
+                metrics.display()
+            );
+            plots.write_png().map_err(anyhow::Error::msg)?;
+            println!(
+                "wrote {}",
+                run_dir.join("plots/learning_curves.png").display()
+            );
             Ok(())
         }
         Command::Bench {
@@ -127,5 +150,18 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+/// burn allocates and frees its activation and gradient buffers on every update; glibc hands
+/// large freed blocks back to the kernel and the next update faults them in again (page faults
+/// and page clearing were a tenth of a profiled update). Fixed thresholds (instead of glibc's
+/// adaptive ones) keep them in the heap for reuse.
+fn keep_freed_buffers() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator tuning; called before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
     }
 }

@@ -3,11 +3,10 @@
 //! the loss, and the thesis's Q diagnostics (mean max-Q over fixed states, Fig. 4.3; mean
 //! |Q − observed return|, Fig. 4.4).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 use serde_json::Value;
-use throng_shared::wire::EvaluationResult;
 
 type Series = Vec<(f64, f64)>;
 
@@ -63,15 +62,34 @@ impl Plots {
     }
 
     /// Adds a greedy evaluation.
-    pub fn add_eval(&mut self, r: &EvaluationResult) {
-        let x = r.updates as f64;
-        self.eval_success.push((x, f64::from(r.success_rate)));
-        self.eval_collisions
-            .push((x, f64::from(r.person_collision_rate)));
-        self.eval_return.push((x, f64::from(r.mean_return)));
-        if r.q_return_gap >= 0.0 {
-            self.q_gap.push((x, f64::from(r.q_return_gap)));
+    pub fn add_eval(&mut self, record: &Value) {
+        let x = record["updates"].as_f64().unwrap_or(0.0);
+        let push = |series: &mut Series, key: &str| {
+            if let Some(y) = record[key].as_f64() {
+                series.push((x, y));
+            }
+        };
+        push(&mut self.eval_success, "eval/success_rate");
+        push(&mut self.eval_collisions, "eval/person_collision_rate");
+        push(&mut self.eval_return, "eval/mean_return");
+        // Null when the evaluation had no Q values.
+        push(&mut self.q_gap, "eval/q_return_gap");
+    }
+
+    /// The plots of a finished (or running) run, from its `metrics.jsonl`.
+    pub fn from_metrics(dir: PathBuf, metrics: &Path) -> std::io::Result<Self> {
+        let mut plots = Self::new(dir);
+        for line in std::fs::read_to_string(metrics)?.lines() {
+            let Ok(record) = serde_json::from_str::<Value>(line) else {
+                continue; // a line cut short by a crash
+            };
+            match record["kind"].as_str() {
+                Some("learner") => plots.add_learner(&record),
+                Some("eval") => plots.add_eval(&record),
+                _ => {}
+            }
         }
+        Ok(plots)
     }
 
     /// Redraws the PNG; a failure is logged, never fatal.
@@ -79,12 +97,18 @@ impl Plots {
         if self.loss.is_empty() {
             return;
         }
-        if let Err(e) = self.try_draw() {
+        if let Err(e) = self.write_png() {
             tracing::warn!("could not draw the learning curves: {e}");
         }
     }
 
-    fn try_draw(&self) -> Result<(), String> {
+    /// Whether there is anything to draw yet (a learner record).
+    pub fn is_empty(&self) -> bool {
+        self.loss.is_empty()
+    }
+
+    /// Writes `learning_curves.png` into the plots directory.
+    pub fn write_png(&self) -> Result<(), String> {
         throng_shared::plot::register_font();
         std::fs::create_dir_all(&self.dir).map_err(|e| e.to_string())?;
         let path = self.dir.join("learning_curves.png");
