@@ -12,18 +12,7 @@
 #   --set KEY=VALUE (repeatable, e.g. --set scenario.pedestrians=5)
 set -euo pipefail
 
-root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$root"
-
-if ! command -v cargo >/dev/null 2>&1; then
-  echo "launch.sh: cargo not found; install Rust from https://rustup.rs" >&2
-  exit 1
-fi
-
-# Builds only what changed (the first build of burn takes about 12 minutes on 2 cores).
-if ! cargo build --release --quiet --workspace --bins; then
-  echo "launch.sh: the release build failed" >&2
-  exit 1
-fi
+tool=launch.sh
+source "$(dirname "${BASH_SOURCE[0]}")/build-release.sh"
 
 exec "$root/target/release/supervisor" run "$@"

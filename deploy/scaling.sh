@@ -8,16 +8,7 @@
 # own directory is kept under runs/ as well.
 set -euo pipefail
 
-root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$root"
-
-if ! command -v cargo >/dev/null 2>&1; then
-  echo "scaling.sh: cargo not found; install Rust from https://rustup.rs" >&2
-  exit 1
-fi
-if ! cargo build --release --quiet --workspace --bins; then
-  echo "scaling.sh: the release build failed" >&2
-  exit 1
-fi
+tool=scaling.sh
+source "$(dirname "${BASH_SOURCE[0]}")/build-release.sh"
 
 exec "$root/target/release/supervisor" scaling "$@"

@@ -94,7 +94,7 @@ impl Plots {
 
     /// Redraws the PNG; a failure is logged, never fatal.
     pub fn draw(&self) {
-        if self.loss.is_empty() {
+        if self.is_empty() {
             return;
         }
         if let Err(e) = self.write_png() {

@@ -44,13 +44,7 @@ impl<T: Clone> BlockVec<T> {
 
     /// Appends `value`.
     pub fn push(&mut self, value: T) {
-        if self.len == self.blocks.len() * self.block_len {
-            self.blocks
-                .push(Arc::new(Vec::with_capacity(self.block_len)));
-        }
-        let last = self.blocks.len() - 1;
-        Arc::make_mut(&mut self.blocks[last]).push(value);
-        self.len += 1;
+        self.extend_from_slice(std::slice::from_ref(&value));
     }
 
     /// Appends `values`, with one `make_mut` (an atomic operation) per block touched rather

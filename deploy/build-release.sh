@@ -1,0 +1,14 @@
+# Sourced by launch.sh and scaling.sh: go to the repository root and build the release
+# binaries (only what changed; the first build of burn takes about 12 minutes on 2 cores).
+# `tool` names the calling script in messages.
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "$tool: cargo not found; install Rust from https://rustup.rs" >&2
+  exit 1
+fi
+if ! cargo build --release --quiet --workspace --bins; then
+  echo "$tool: the release build failed" >&2
+  exit 1
+fi
