@@ -8,15 +8,19 @@
 //!
 //! The transitions come from synthetic actor streams: consecutive observations share scans as
 //! real ones do (n = 3, 3 frames). The ingest figure over iceoryx2 is `ingest.rs`.
+//!
+//! `cargo bench --workspace --bench replay -- insert` (or `sample`, `memory`) runs one part
+//! (after the fill), e.g. to profile it alone.
 
 use std::time::Instant;
 
 use throng_replay::Table;
 use throng_replay::synthetic::SyntheticStream;
+use throng_replay::table::Sampled;
 use throng_replay::validate::Validator;
 use throng_shared::config::Config;
 use throng_shared::seed::Rng;
-use throng_shared::wire::{FRAMES, TRANSITIONS_PER_BATCH, Transition};
+use throng_shared::wire::{FRAMES, PriorityUpdate, TRANSITIONS_PER_BATCH, Transition};
 
 fn rss_bytes() -> u64 {
     std::fs::read_to_string("/proc/self/statm")
@@ -30,6 +34,11 @@ fn rss_bytes() -> u64 {
 }
 
 fn main() {
+    let parts: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let run = |part: &str| parts.is_empty() || parts.iter().any(|p| p == part);
     let capacity = 1_000_000;
     let config = Config::from_toml(&format!("[replay]\ncapacity = {capacity}\n"), "bench")
         .expect("valid config");
@@ -39,62 +48,100 @@ fn main() {
     // 8 actor-env streams interleaved batch by batch, as 8 envs of 2 actors would arrive.
     let mut streams: Vec<SyntheticStream> = (0..8).map(|i| SyntheticStream::new(i, 360)).collect();
     let mut batch = vec![Transition::ZERO; TRANSITIONS_PER_BATCH];
-    let fill = |streams: &mut Vec<SyntheticStream>, k: usize, batch: &mut Vec<Transition>| {
-        let stream = &mut streams[k % 8];
-        for t in batch.iter_mut() {
-            *t = stream.next_transition();
-        }
-    };
     // Fill to capacity.
     let mut k = 0;
     while table.len() < capacity {
         fill(&mut streams, k, &mut batch);
-        for t in &batch {
-            if validator.check(t).is_ok() {
-                table.insert(t);
-            }
-        }
+        insert_validated(&mut table, &validator, &batch);
         k += 1;
     }
     let rss_full = rss_bytes();
 
-    // 1. Steady-state inserts (evicting). The batches are made beforehand (as the actors make
-    // them in their own processes): fresh transitions, each bringing its one new scan.
+    if run("insert") {
+        insert(&mut table, &validator, &mut streams, k);
+    }
+    if run("sample") {
+        sample(&mut table);
+    }
+    if run("memory") {
+        println!(
+            "memory: {:.0} bytes per transition held by the table ({} scans for {} transitions); resident {:.2} GB with 1 M stored (+{:.2} GB over the empty process)",
+            table.bytes() as f64 / table.len() as f64,
+            table.live_scans(),
+            table.len(),
+            rss_bytes() as f64 / 1e9,
+            (rss_full.saturating_sub(rss_before)) as f64 / 1e9
+        );
+        println!(
+            "  (naive f32 observation + next observation: {} bytes per transition)",
+            2 * (FRAMES * config.laser.beams() + 6) * 4
+        );
+    }
+}
+
+/// Batch `k` of the 8 interleaved streams.
+fn fill(streams: &mut [SyntheticStream], k: usize, batch: &mut [Transition]) {
+    let stream = &mut streams[k % 8];
+    for t in batch.iter_mut() {
+        *t = stream.next_transition();
+    }
+}
+
+/// Steady-state inserts (evicting), validated as the server does, of fresh transitions that
+/// each bring their one new scan. Twice: each batch written just before it goes in (not
+/// timed), so it is read from cache as a batch that has just arrived is; and all batches
+/// written first (280 MB), so each is read from memory.
+fn insert(table: &mut Table, validator: &Validator, streams: &mut [SyntheticStream], k: usize) {
     let batches = 2_000;
+    let rate = |seconds: f64| (batches * TRANSITIONS_PER_BATCH) as f64 / seconds / 1e6;
+    let mut batch = vec![Transition::ZERO; TRANSITIONS_PER_BATCH];
+    let mut in_cache = 0.0;
+    for i in 0..batches {
+        fill(streams, k + i, &mut batch);
+        let start = Instant::now();
+        insert_validated(table, validator, &batch);
+        in_cache += start.elapsed().as_secs_f64();
+    }
     let prepared: Vec<Vec<Transition>> = (0..batches)
         .map(|i| {
             let mut b = vec![Transition::ZERO; TRANSITIONS_PER_BATCH];
-            fill(&mut streams, k + i, &mut b);
+            fill(streams, k + batches + i, &mut b);
             b
         })
         .collect();
     let start = Instant::now();
     for batch in &prepared {
-        for t in batch {
-            if validator.check(t).is_ok() {
-                table.insert(t);
-            }
+        insert_validated(table, validator, batch);
+    }
+    let from_memory = start.elapsed().as_secs_f64();
+    println!(
+        "insert: {:.2} M transitions/s with each batch just written, {:.2} M/s with the batches read from memory (batches of {TRANSITIONS_PER_BATCH}, validated, 1 M prioritized table, evicting)",
+        rate(in_cache),
+        rate(from_memory)
+    );
+}
+
+/// Stores the valid transitions of `batch`.
+fn insert_validated(table: &mut Table, validator: &Validator, batch: &[Transition]) {
+    for t in batch {
+        if validator.check(t).is_ok() {
+            table.insert(t);
         }
     }
-    let insert_s = start.elapsed().as_secs_f64();
-    let inserted = (batches * TRANSITIONS_PER_BATCH) as f64;
-    println!(
-        "insert: {:.2} M transitions/s (batches of {TRANSITIONS_PER_BATCH}, validated, 1 M prioritized table, evicting)",
-        inserted / insert_s / 1e6
-    );
+}
 
-    // 2. sample(64) + update(64).
+/// sample(64) + update(64), alone and with the sampled transitions reassembled.
+fn sample(table: &mut Table) {
     let mut rng = Rng::new(5);
     let mut sampled = Vec::new();
     let mut times = Vec::new();
     let mut out = Transition::ZERO;
     let mut with_fill = Vec::new();
+    let mut updates = Vec::new();
     for round in 0..20_000 {
         let t0 = Instant::now();
         table.sample(64, 0.5, &mut sampled);
-        for s in &sampled {
-            table.update_priority(s.key, rng.uniform() as f32 * 2.0);
-        }
+        update(table, &sampled, &mut rng, &mut updates);
         let t1 = Instant::now();
         if round % 2 == 0 {
             table.sample(64, 0.5, &mut sampled);
@@ -102,9 +149,7 @@ fn main() {
                 table.fill(s.slot, &mut out);
                 std::hint::black_box(&out);
             }
-            for s in &sampled {
-                table.update_priority(s.key, rng.uniform() as f32 * 2.0);
-            }
+            update(table, &sampled, &mut rng, &mut updates);
             with_fill.push(t1.elapsed().as_secs_f64() * 1e6);
         }
         times.push((t1 - t0).as_secs_f64() * 1e6);
@@ -121,18 +166,20 @@ fn main() {
         with_fill[with_fill.len() / 2],
         with_fill[with_fill.len() * 99 / 100]
     );
+}
 
-    // 3. Memory.
-    println!(
-        "memory: {:.0} bytes per transition held by the table ({} scans for {} transitions); resident {:.2} GB with 1 M stored (+{:.2} GB over the empty process)",
-        table.bytes() as f64 / table.len() as f64,
-        table.live_scans(),
-        table.len(),
-        rss_bytes() as f64 / 1e9,
-        (rss_full.saturating_sub(rss_before)) as f64 / 1e9
-    );
-    println!(
-        "  (naive f32 observation + next observation: {} bytes per transition)",
-        2 * (FRAMES * config.laser.beams() + 6) * 4
-    );
+/// One priorities message for `sampled`, as the learner sends it, applied.
+fn update(
+    table: &mut Table,
+    sampled: &[Sampled],
+    rng: &mut Rng,
+    updates: &mut Vec<PriorityUpdate>,
+) {
+    updates.clear();
+    updates.extend(sampled.iter().map(|s| PriorityUpdate {
+        key: s.key,
+        priority: rng.uniform() as f32 * 2.0,
+        reserved: 0,
+    }));
+    table.update_priorities(updates);
 }

@@ -8,26 +8,32 @@
 
 use std::sync::Arc;
 
-/// A growable vector of `T` in blocks of `block_len` elements.
+/// A growable vector of records of `record_len` elements of `T`, in blocks of a power of two
+/// of records (so that finding a record's block is a shift, not a division).
 #[derive(Debug, Clone)]
 pub struct BlockVec<T: Clone> {
     blocks: Vec<Arc<Vec<T>>>,
-    block_len: usize,
+    record_len: usize,
+    /// log2 of the records per block.
+    shift: u32,
+    /// Records held.
     len: usize,
 }
 
 impl<T: Clone> BlockVec<T> {
-    /// An empty vector whose blocks hold `block_len` elements.
-    pub fn new(block_len: usize) -> Self {
-        assert!(block_len > 0);
+    /// An empty vector of records of `record_len` elements, `records_per_block` (a power of
+    /// two) to a block.
+    pub fn new(record_len: usize, records_per_block: usize) -> Self {
+        assert!(record_len > 0 && records_per_block.is_power_of_two());
         Self {
             blocks: Vec::new(),
-            block_len,
+            record_len,
+            shift: records_per_block.trailing_zeros(),
             len: 0,
         }
     }
 
-    /// Number of elements.
+    /// Number of records.
     pub fn len(&self) -> usize {
         self.len
     }
@@ -37,55 +43,53 @@ impl<T: Clone> BlockVec<T> {
         self.len == 0
     }
 
-    /// Elements per block.
-    pub fn block_len(&self) -> usize {
-        self.block_len
-    }
-
-    /// Appends `value`.
+    /// Appends `value` as a record (of one element).
     pub fn push(&mut self, value: T) {
-        self.extend_from_slice(std::slice::from_ref(&value));
+        self.push_record(std::slice::from_ref(&value));
     }
 
-    /// Appends `values`, with one `make_mut` (an atomic operation) per block touched rather
-    /// than per element.
-    pub fn extend_from_slice(&mut self, mut values: &[T]) {
-        while !values.is_empty() {
-            if self.len == self.blocks.len() * self.block_len {
-                self.blocks
-                    .push(Arc::new(Vec::with_capacity(self.block_len)));
-            }
-            let last = self.blocks.len() - 1;
-            let block = Arc::make_mut(&mut self.blocks[last]);
-            let n = values.len().min(self.block_len - block.len());
-            block.extend_from_slice(&values[..n]);
-            self.len += n;
-            values = &values[n..];
+    /// Appends the record `values` (`record_len` of them).
+    pub fn push_record(&mut self, values: &[T]) {
+        assert_eq!(values.len(), self.record_len);
+        if self.len == self.blocks.len() << self.shift {
+            let capacity = self.record_len << self.shift;
+            self.blocks.push(Arc::new(Vec::with_capacity(capacity)));
         }
+        let last = self.blocks.len() - 1;
+        Arc::make_mut(&mut self.blocks[last]).extend_from_slice(values);
+        self.len += 1;
     }
 
-    /// Element `i`.
+    /// Where record `i` lies: its block and its first element there.
+    fn locate(&self, i: usize) -> (usize, usize) {
+        (
+            i >> self.shift,
+            (i & ((1 << self.shift) - 1)) * self.record_len,
+        )
+    }
+
+    /// Record `i`.
+    pub fn record(&self, i: usize) -> &[T] {
+        let (block, at) = self.locate(i);
+        &self.blocks[block][at..at + self.record_len]
+    }
+
+    /// Record `i`, mutably (copies its block first if a snapshot shares it).
+    pub fn record_mut(&mut self, i: usize) -> &mut [T] {
+        let (block, at) = self.locate(i);
+        &mut Arc::make_mut(&mut self.blocks[block])[at..at + self.record_len]
+    }
+
+    /// The first element of record `i` (the element, for records of one).
     pub fn get(&self, i: usize) -> &T {
-        &self.blocks[i / self.block_len][i % self.block_len]
+        let (block, at) = self.locate(i);
+        &self.blocks[block][at]
     }
 
-    /// Element `i`, mutably (copies its block first if a snapshot shares it).
+    /// [`BlockVec::get`], mutably (copies its block first if a snapshot shares it).
     pub fn get_mut(&mut self, i: usize) -> &mut T {
-        &mut Arc::make_mut(&mut self.blocks[i / self.block_len])[i % self.block_len]
-    }
-
-    /// Elements `start..start + n`, which must lie within one block.
-    pub fn slice(&self, start: usize, n: usize) -> &[T] {
-        let block = &self.blocks[start / self.block_len];
-        let at = start % self.block_len;
-        &block[at..at + n]
-    }
-
-    /// Elements `start..start + n` mutably; they must lie within one block.
-    pub fn slice_mut(&mut self, start: usize, n: usize) -> &mut [T] {
-        let block = Arc::make_mut(&mut self.blocks[start / self.block_len]);
-        let at = start % self.block_len;
-        &mut block[at..at + n]
+        let (block, at) = self.locate(i);
+        &mut Arc::make_mut(&mut self.blocks[block])[at]
     }
 
     /// Every element, in order.
@@ -95,18 +99,18 @@ impl<T: Clone> BlockVec<T> {
 
     /// Bytes the elements occupy.
     pub fn bytes(&self) -> usize {
-        self.blocks.len() * self.block_len * std::mem::size_of::<T>()
+        ((self.blocks.len() * self.record_len) << self.shift) * std::mem::size_of::<T>()
     }
 
-    /// The elements of `values` in blocks of `block_len`.
-    pub fn from_vec(block_len: usize, values: Vec<T>) -> Self {
-        let mut v = Self::new(block_len);
-        for chunk in values.chunks(block_len) {
-            let mut block = Vec::with_capacity(block_len);
+    /// The elements of `values` as records of `record_len`, `records_per_block` to a block.
+    pub fn from_vec(record_len: usize, records_per_block: usize, values: Vec<T>) -> Self {
+        let mut v = Self::new(record_len, records_per_block);
+        for chunk in values.chunks(record_len << v.shift) {
+            let mut block = Vec::with_capacity(record_len << v.shift);
             block.extend_from_slice(chunk);
             v.blocks.push(Arc::new(block));
         }
-        v.len = values.len();
+        v.len = values.len() / record_len;
         v
     }
 }
@@ -115,7 +119,7 @@ impl<T: Clone> BlockVec<T> {
 impl<T: Clone + serde::Serialize> serde::Serialize for BlockVec<T> {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeSeq;
-        let mut seq = serializer.serialize_seq(Some(self.len))?;
+        let mut seq = serializer.serialize_seq(Some(self.len * self.record_len))?;
         for item in self.iter() {
             seq.serialize_element(item)?;
         }
@@ -129,7 +133,7 @@ mod tests {
 
     #[test]
     fn a_clone_keeps_its_values_while_the_original_changes() {
-        let mut v = BlockVec::new(4);
+        let mut v = BlockVec::new(1, 4);
         for i in 0..10 {
             v.push(i);
         }
@@ -149,28 +153,21 @@ mod tests {
     }
 
     #[test]
-    fn extending_fills_blocks_across_their_boundaries() {
-        let mut v = BlockVec::new(4);
-        v.push(0);
-        let frozen = v.clone();
-        v.extend_from_slice(&[1, 2, 3, 4, 5, 6, 7, 8, 9]);
-        assert_eq!(
-            v.iter().copied().collect::<Vec<_>>(),
-            (0..10).collect::<Vec<_>>()
-        );
-        assert_eq!(v.len(), 10);
-        assert_eq!(v.blocks.len(), 3);
-        assert_eq!(frozen.iter().copied().collect::<Vec<_>>(), vec![0]);
-    }
-
-    #[test]
-    fn slices_stay_within_a_block() {
-        let mut v = BlockVec::new(6);
-        for i in 0..12u16 {
-            v.push(i);
+    fn records_fill_blocks_and_read_back() {
+        let mut v = BlockVec::new(3, 2);
+        for r in 0..5u16 {
+            v.push_record(&[r, r + 10, r + 20]);
         }
-        assert_eq!(v.slice(6, 3), &[6, 7, 8]);
-        v.slice_mut(3, 3).copy_from_slice(&[9, 9, 9]);
-        assert_eq!(v.slice(0, 6), &[0, 1, 2, 9, 9, 9]);
+        assert_eq!(v.len(), 5);
+        assert_eq!(v.blocks.len(), 3);
+        assert_eq!(v.record(3), &[3, 13, 23]);
+        let frozen = v.clone();
+        v.record_mut(4).copy_from_slice(&[9, 9, 9]);
+        assert_eq!(v.record(4), &[9, 9, 9]);
+        assert_eq!(frozen.record(4), &[4, 14, 24]);
+        let again = BlockVec::from_vec(3, 2, v.iter().copied().collect());
+        assert_eq!(again.len(), 5);
+        assert_eq!(again.record(4), &[9, 9, 9]);
+        assert_eq!(again.bytes(), v.bytes());
     }
 }

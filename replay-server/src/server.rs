@@ -250,9 +250,7 @@ impl ReplayServer {
 
     /// Applies one `priorities` message.
     pub fn apply_priorities(&mut self, updates: &[PriorityUpdate]) {
-        for u in updates {
-            self.table.update_priority(u.key, u.priority);
-        }
+        self.table.update_priorities(updates);
         self.priority_messages += 1;
         if self.table.counters().priority_updates / DRIFT_CHECK_EVERY
             != (self.table.counters().priority_updates - updates.len() as u64) / DRIFT_CHECK_EVERY

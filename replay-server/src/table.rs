@@ -15,14 +15,11 @@
 //!   the ids the actors give them, compared in full before they are shared, and reference-
 //!   counted so that evicting a transition frees what nothing else uses.
 
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
-
 use crate::blocks::BlockVec;
-use crate::sum_tree::SumTree;
+use crate::sum_tree::{SumTree, prefetch};
 use throng_shared::config::{ReplayConfig, TableKind};
 use throng_shared::seed::Rng;
-use throng_shared::wire::{ACTION_DIM, FRAMES, MAX_BEAMS, STATE_DIM, Transition};
+use throng_shared::wire::{ACTION_DIM, FRAMES, MAX_BEAMS, PriorityUpdate, STATE_DIM, Transition};
 
 /// Slots per storage block (a snapshot copies at most a block per write).
 const SLOTS_PER_BLOCK: usize = 1024;
@@ -57,52 +54,122 @@ pub struct Slot {
     pub priority: f64,
 }
 
-/// A hasher for keys that are already well-mixed 64-bit values (the actors' scan ids).
-#[derive(Default)]
-pub struct IdHasher(u64);
+/// Ways per set of [`RecentScans`].
+const WAYS: usize = 4;
+/// Sets of [`RecentScans`] (128 KiB in all).
+const SETS: usize = 2048;
+/// An empty way.
+const NO_ENTRY: u32 = u32::MAX;
 
-impl Hasher for IdHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 << 8) ^ u64::from(b);
+/// Where recently stored scans are, by id: a set-associative cache of `SETS` × `WAYS` ids.
+/// Transitions share scans only with their neighbours in their stream, so the recent scans
+/// are all that sharing needs, and a lookup here stays in cache where a map of every stored
+/// scan (a million) would miss. An id pushed out only costs a duplicate of its scan.
+#[derive(Debug, Clone)]
+struct RecentScans {
+    sets: Vec<RecentSet>,
+}
+
+/// One set: its ways and the one to give way next (in turn, so the oldest goes).
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct RecentSet {
+    ids: [u64; WAYS],
+    entries: [u32; WAYS],
+    next: u32,
+}
+
+impl RecentScans {
+    fn new() -> Self {
+        let empty = RecentSet {
+            ids: [0; WAYS],
+            entries: [NO_ENTRY; WAYS],
+            next: 0,
+        };
+        Self {
+            sets: vec![empty; SETS],
         }
     }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = v;
+
+    /// The set of `id` (Fibonacci hashing: the top bits of id · 2^64/φ).
+    fn index(id: u64) -> usize {
+        (id.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - SETS.trailing_zeros())) as usize
+    }
+
+    fn set(&self, id: u64) -> &RecentSet {
+        &self.sets[Self::index(id)]
+    }
+
+    fn set_mut(&mut self, id: u64) -> &mut RecentSet {
+        &mut self.sets[Self::index(id)]
+    }
+
+    fn get(&self, id: u64) -> Option<u32> {
+        let set = self.set(id);
+        (0..WAYS).find_map(|w| {
+            (set.entries[w] != NO_ENTRY && set.ids[w] == id).then_some(set.entries[w])
+        })
+    }
+
+    /// Remembers `entry` for `id`, unless `id` is already there (with other ranges: an actor
+    /// restarted with the same ids), which keeps its entry.
+    fn insert(&mut self, id: u64, entry: u32) {
+        let set = self.set_mut(id);
+        if (0..WAYS).any(|w| set.entries[w] != NO_ENTRY && set.ids[w] == id) {
+            return;
+        }
+        let way = (0..WAYS)
+            .find(|&w| set.entries[w] == NO_ENTRY)
+            .unwrap_or_else(|| {
+                let way = set.next as usize;
+                set.next = (set.next + 1) % WAYS as u32;
+                way
+            });
+        set.ids[way] = id;
+        set.entries[way] = entry;
+    }
+
+    /// Forgets `id` if it names `entry`.
+    fn remove(&mut self, id: u64, entry: u32) {
+        let set = self.set_mut(id);
+        for w in 0..WAYS {
+            if set.entries[w] == entry && set.ids[w] == id {
+                set.entries[w] = NO_ENTRY;
+            }
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        self.sets.len() * std::mem::size_of::<RecentSet>()
     }
 }
 
 /// The scans, each once, with reference counts.
 #[derive(Debug, Clone)]
 pub struct ScanStore {
-    beams: usize,
     /// `beams` u16 per entry.
     pub data: BlockVec<u16>,
     /// The id of each entry.
     pub ids: BlockVec<u64>,
     refs: Vec<u32>,
     free: Vec<u32>,
-    index: HashMap<u64, u32, BuildHasherDefault<IdHasher>>,
+    recent: RecentScans,
 }
 
 impl ScanStore {
     fn new(beams: usize) -> Self {
         Self {
-            beams,
-            data: BlockVec::new(beams * SCANS_PER_BLOCK),
-            ids: BlockVec::new(SCANS_PER_BLOCK),
+            data: BlockVec::new(beams, SCANS_PER_BLOCK),
+            ids: BlockVec::new(1, SCANS_PER_BLOCK),
             refs: Vec::new(),
             free: Vec::new(),
-            index: HashMap::default(),
+            recent: RecentScans::new(),
         }
     }
 
     /// The entry holding scan `id` with ranges `ranges`, shared if present, new otherwise.
     fn acquire(&mut self, id: u64, ranges: &[u16]) -> u32 {
-        if let Some(&entry) = self.index.get(&id)
+        if let Some(entry) = self.recent.get(id)
             && self.get(entry) == ranges
         {
             self.refs[entry as usize] += 1;
@@ -110,24 +177,20 @@ impl ScanStore {
         }
         let entry = match self.free.pop() {
             Some(entry) => {
-                self.data
-                    .slice_mut(entry as usize * self.beams, self.beams)
-                    .copy_from_slice(ranges);
+                self.data.record_mut(entry as usize).copy_from_slice(ranges);
                 *self.ids.get_mut(entry as usize) = id;
                 entry
             }
             None => {
                 let entry = self.refs.len() as u32;
-                self.data.extend_from_slice(ranges);
+                self.data.push_record(ranges);
                 self.ids.push(id);
                 self.refs.push(0);
                 entry
             }
         };
         self.refs[entry as usize] = 1;
-        // An id already indexed with other ranges (an actor restarted with the same ids) keeps
-        // its entry; this one is then stored unshared.
-        self.index.entry(id).or_insert(entry);
+        self.recent.insert(id, entry);
         entry
     }
 
@@ -135,17 +198,14 @@ impl ScanStore {
         let e = entry as usize;
         self.refs[e] -= 1;
         if self.refs[e] == 0 {
-            let id = *self.ids.get(e);
-            if self.index.get(&id) == Some(&entry) {
-                self.index.remove(&id);
-            }
+            self.recent.remove(*self.ids.get(e), entry);
             self.free.push(entry);
         }
     }
 
     /// The ranges of `entry`.
     pub fn get(&self, entry: u32) -> &[u16] {
-        self.data.slice(entry as usize * self.beams, self.beams)
+        self.data.record(entry as usize)
     }
 
     /// Entries in use.
@@ -158,7 +218,7 @@ impl ScanStore {
             + self.ids.bytes()
             + self.refs.capacity() * 4
             + self.free.capacity() * 4
-            + self.index.capacity() * (8 + 4 + 1)
+            + self.recent.bytes()
     }
 }
 
@@ -204,6 +264,11 @@ pub struct Table {
     max_priority: f64,
     rng: Rng,
     counters: TableCounters,
+    /// Scratch of [`Table::sample`]: the slots drawn and the masses searched for.
+    drawn: Vec<usize>,
+    masses: Vec<f64>,
+    /// Scratch of [`Table::update_priorities`].
+    leaf_updates: Vec<(usize, f64)>,
 }
 
 impl Table {
@@ -215,7 +280,7 @@ impl Table {
             alpha: config.alpha,
             epsilon: config.priority_epsilon,
             beams,
-            slots: BlockVec::new(SLOTS_PER_BLOCK),
+            slots: BlockVec::new(1, SLOTS_PER_BLOCK),
             cursor: 0,
             scans: ScanStore::new(beams),
             tree: SumTree::new(if config.table == TableKind::Prioritized {
@@ -226,6 +291,9 @@ impl Table {
             max_priority: 1.0,
             rng: Rng::new(seed),
             counters: TableCounters::default(),
+            drawn: Vec::new(),
+            masses: Vec::new(),
+            leaf_updates: Vec::new(),
         }
     }
 
@@ -268,6 +336,9 @@ impl Table {
             .iter()
             .zip(&t.obs.scan_ids)
             .chain(t.next_obs.scans.iter().zip(&t.next_obs.scan_ids));
+        for &id in t.obs.scan_ids.iter().chain(&t.next_obs.scan_ids) {
+            prefetch(self.scans.recent.set(id));
+        }
         for (entry, (ranges, &id)) in scans.iter_mut().zip(frames) {
             *entry = self.scans.acquire(id, &ranges[..self.beams]);
         }
@@ -316,33 +387,41 @@ impl Table {
         out.clear();
         let size = self.len();
         assert!(size > 0, "sampling an empty table");
+        self.drawn.clear();
         match self.kind {
             TableKind::Uniform => {
                 for _ in 0..n {
-                    let slot = self.rng.below(size as u64) as usize;
-                    out.push(Sampled {
-                        slot,
-                        key: key(slot, self.slots.get(slot).generation),
-                        weight: 1.0,
-                    });
+                    self.drawn.push(self.rng.below(size as u64) as usize);
                 }
             }
             TableKind::Prioritized => {
                 let total = self.tree.total();
-                let min = self.tree.min();
                 let segment = total / n as f64;
+                self.masses.clear();
                 for j in 0..n {
-                    let mass =
-                        ((j as f64 + self.rng.uniform()) * segment).min(total * (1.0 - 1e-15));
-                    let slot = self.tree.find(mass).min(size - 1);
-                    let p = self.tree.get(slot);
-                    out.push(Sampled {
-                        slot,
-                        key: key(slot, self.slots.get(slot).generation),
-                        weight: (p / min).powf(-beta) as f32,
-                    });
+                    let mass = (j as f64 + self.rng.uniform()) * segment;
+                    self.masses.push(mass.min(total * (1.0 - 1e-15)));
                 }
+                self.drawn.resize(n, 0);
+                self.tree.find_many(&mut self.masses, &mut self.drawn);
             }
+        }
+        // The slots' lines are fetched together before their generations are read.
+        for slot in &mut self.drawn {
+            *slot = (*slot).min(size - 1);
+            prefetch(self.slots.get(*slot));
+        }
+        let min = self.tree.min();
+        for &slot in &self.drawn {
+            let weight = match self.kind {
+                TableKind::Uniform => 1.0,
+                TableKind::Prioritized => (self.tree.get(slot) / min).powf(-beta) as f32,
+            };
+            out.push(Sampled {
+                slot,
+                key: key(slot, self.slots.get(slot).generation),
+                weight,
+            });
         }
         self.counters.sampled += n as u64;
     }
@@ -375,26 +454,40 @@ impl Table {
         out.priority = (s.priority.powf(1.0 / self.alpha.max(f64::MIN_POSITIVE))) as f32;
     }
 
-    /// Sets the priority of the transition under `key` to |δ| = `priority` (plus ε, to the α).
-    /// Returns false, changing nothing, when the key is stale.
-    pub fn update_priority(&mut self, key: u64, priority: f32) -> bool {
-        let (slot, generation) = split_key(key);
-        if slot >= self.len()
-            || self.slots.get(slot).generation != generation
-            || !priority.is_finite()
-        {
-            self.counters.stale_updates += 1;
-            return false;
+    /// Sets the priority of each transition under its key to |δ| = `priority` (plus ε, to
+    /// the α); stale keys (and non-finite priorities) change nothing and are counted.
+    pub fn update_priorities(&mut self, updates: &[PriorityUpdate]) {
+        self.leaf_updates.clear();
+        for u in updates {
+            let (slot, generation) = split_key(u.key);
+            if slot >= self.len()
+                || self.slots.get(slot).generation != generation
+                || !u.priority.is_finite()
+            {
+                self.counters.stale_updates += 1;
+                continue;
+            }
+            let raw = f64::from(u.priority.abs()) + self.epsilon;
+            self.max_priority = self.max_priority.max(raw);
+            let p = raw.powf(self.alpha);
+            self.slots.get_mut(slot).priority = p;
+            self.leaf_updates.push((slot, p));
+            self.counters.priority_updates += 1;
         }
-        let raw = f64::from(priority.abs()) + self.epsilon;
-        self.max_priority = self.max_priority.max(raw);
-        let p = raw.powf(self.alpha);
-        self.slots.get_mut(slot).priority = p;
         if self.kind == TableKind::Prioritized {
-            self.tree.set(slot, p);
+            self.tree.set_many(&self.leaf_updates);
         }
-        self.counters.priority_updates += 1;
-        true
+    }
+
+    /// [`Table::update_priorities`] for one key; returns false when it was stale.
+    pub fn update_priority(&mut self, key: u64, priority: f32) -> bool {
+        let applied = self.counters.priority_updates;
+        self.update_priorities(&[PriorityUpdate {
+            key,
+            priority,
+            reserved: 0,
+        }]);
+        self.counters.priority_updates > applied
     }
 
     /// Runs the sum tree's drift guard; returns whether it had to rebuild.
@@ -428,7 +521,7 @@ impl Table {
     }
 
     /// Rebuilds a table from a frozen copy (the derived parts: reference counts, free list,
-    /// index and sum tree, are recomputed).
+    /// recent scans and sum tree, are recomputed).
     pub fn thaw(config: &ReplayConfig, beams: usize, frozen: Frozen) -> Self {
         let mut table = Self::new(config, beams, 0);
         let entries = frozen.scan_ids.len();
@@ -438,32 +531,37 @@ impl Table {
                 refs[e as usize] += 1;
             }
         }
-        let mut index = HashMap::default();
-        let mut free = Vec::new();
-        for (e, &count) in refs.iter().enumerate() {
-            if count == 0 {
-                free.push(e as u32);
-            } else {
-                index.entry(*frozen.scan_ids.get(e)).or_insert(e as u32);
-            }
-        }
-        // Reuse low entries first, as the live table would have.
+        let mut free: Vec<u32> = (0..entries as u32)
+            .filter(|&e| refs[e as usize] == 0)
+            .collect();
+        // Reuse low entries first.
         free.reverse();
         if table.kind == TableKind::Prioritized {
-            for (i, slot) in frozen.slots.iter().enumerate() {
-                table.tree.set(i, slot.priority);
-            }
+            let leaves: Vec<(usize, f64)> = frozen
+                .slots
+                .iter()
+                .enumerate()
+                .map(|(i, slot)| (i, slot.priority))
+                .collect();
+            table.tree.set_many(&leaves);
         }
         table.slots = frozen.slots;
         table.scans.data = frozen.scans;
         table.scans.ids = frozen.scan_ids;
         table.scans.refs = refs;
         table.scans.free = free;
-        table.scans.index = index;
         table.cursor = frozen.cursor;
         table.max_priority = frozen.max_priority;
         table.rng = frozen.rng;
         table.counters = frozen.counters;
+        // The newest scans, as the live table remembers them.
+        let mut recent = RecentScans::new();
+        for slot in table.slots_oldest_first() {
+            for &e in &slot.scans {
+                recent.insert(*table.scans.ids.get(e as usize), e);
+            }
+        }
+        table.scans.recent = recent;
         table
     }
 }
@@ -504,9 +602,9 @@ impl FrozenVecs {
     /// Into blocks laid out as a table for scans of `beams` beams lays them out.
     pub fn into_frozen(self, beams: usize) -> Frozen {
         Frozen {
-            slots: BlockVec::from_vec(SLOTS_PER_BLOCK, self.slots),
-            scans: BlockVec::from_vec(beams * SCANS_PER_BLOCK, self.scans),
-            scan_ids: BlockVec::from_vec(SCANS_PER_BLOCK, self.scan_ids),
+            slots: BlockVec::from_vec(1, SLOTS_PER_BLOCK, self.slots),
+            scans: BlockVec::from_vec(beams, SCANS_PER_BLOCK, self.scans),
+            scan_ids: BlockVec::from_vec(1, SCANS_PER_BLOCK, self.scan_ids),
             cursor: self.cursor,
             max_priority: self.max_priority,
             rng: self.rng,
@@ -569,6 +667,22 @@ mod tests {
         }
         // 1000 transitions over steps 0..1003: each scan is stored once.
         assert_eq!(t.live_scans(), 1003);
+    }
+
+    #[test]
+    fn interleaved_streams_still_share_their_scans() {
+        // 16 streams, a batch of 32 from each in turn: a scan comes back 16 batches later.
+        let mut t = table(30_000, "prioritized");
+        let mut streams: Vec<Stream> = (0..16).map(|i| Stream::new(100 + i, 360)).collect();
+        for round in 0..40 {
+            for stream in &mut streams {
+                for _ in 0..32 {
+                    t.insert(&stream.next_transition());
+                }
+            }
+            let per_stream = 32 * (round + 1) + 3;
+            assert_eq!(t.live_scans(), 16 * per_stream);
+        }
     }
 
     #[test]

@@ -59,11 +59,8 @@ impl Validator {
                 return Err(RejectReason::NonFinite);
             }
         }
-        for frame in t.obs.scans.iter().chain(&t.next_obs.scans) {
-            let max = frame[..self.beams].iter().copied().max().unwrap_or(0);
-            if max > self.max_range_mm {
-                return Err(RejectReason::RangeOutOfBounds);
-            }
+        if range_excess(t, self.beams, self.max_range_mm) != 0 {
+            return Err(RejectReason::RangeOutOfBounds);
         }
         let in_space = match self.algorithm {
             Algorithm::Dqn => t.action_index < self.discrete_actions,
@@ -83,4 +80,34 @@ impl Validator {
         }
         Ok(())
     }
+}
+
+/// Non-zero when a range among the first `beams` of any frame of `t` exceeds `max`: an OR of
+/// saturating differences, which the compiler turns into two SIMD operations per vector of
+/// ranges, with AVX2 (16 ranges a vector) where the CPU has it and SSE2 (8) otherwise.
+fn range_excess(t: &Transition, beams: usize, max: u16) -> u16 {
+    #[inline(always)]
+    fn portable(t: &Transition, beams: usize, max: u16) -> u16 {
+        let mut excess = 0;
+        for frames in [&t.obs.scans, &t.next_obs.scans] {
+            for frame in frames {
+                for &r in &frame[..beams] {
+                    excess |= r.saturating_sub(max);
+                }
+            }
+        }
+        excess
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2(t: &Transition, beams: usize, max: u16) -> u16 {
+            portable(t, beams, max)
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { avx2(t, beams, max) };
+        }
+    }
+    portable(t, beams, max)
 }
