@@ -4,19 +4,21 @@
 //! fixed number of numbered batches of fresh synthetic transitions through the real
 //! `transitions` service (lossless: no overflow, publishers retry until delivered). This
 //! process runs the replay server's own ingest path (validation, accounting, compact insert
-//! into a 1 M prioritized table) and reports transitions/s and what was lost (must be 0).
+//! into a 1 M prioritized table, filled beforehand so that it evicts as a long run's does) and
+//! reports transitions/s and what was lost (must be 0).
 
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use throng_replay::ReplayServer;
+use throng_replay::server::IDLE_SLEEP;
 use throng_replay::synthetic::SyntheticStream;
 use throng_shared::config::Config;
 use throng_shared::run::RunDir;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::{LAYOUT_VERSION, TRANSITIONS_PER_BATCH, Transition, TransitionBatch};
 
-const BATCHES_PER_ACTOR: u64 = 20_000;
+const BATCHES_PER_ACTOR: u64 = 40_000;
 
 fn config() -> Config {
     Config::from_toml(
@@ -24,6 +26,39 @@ fn config() -> Config {
         "bench",
     )
     .expect("valid config")
+}
+
+/// Batch `sequence` of `actor`'s 4 environments, as their actor sends it.
+fn write_batch(batch: &mut TransitionBatch, streams: &mut [SyntheticStream], sequence: u64) {
+    let stream = &mut streams[(sequence % 4) as usize];
+    for t in batch.transitions.iter_mut() {
+        stream.write_next(t);
+    }
+    batch.sequence = sequence;
+    batch.sent_before = sequence * TRANSITIONS_PER_BATCH as u64;
+}
+
+/// An empty batch of `actor` (first life).
+fn empty_batch(actor: u32, incarnation: u64) -> Box<TransitionBatch> {
+    Box::new(TransitionBatch {
+        layout_version: LAYOUT_VERSION,
+        actor_id: actor,
+        incarnation,
+        sequence: 0,
+        sent_before: 0,
+        policy_version: 1,
+        round: 0,
+        len: TRANSITIONS_PER_BATCH as u32,
+        flags: 0,
+        transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
+    })
+}
+
+/// The 4 environment streams of `actor` in its life `incarnation`.
+fn streams(actor: u32, incarnation: u64) -> Vec<SyntheticStream> {
+    (0..4)
+        .map(|e| SyntheticStream::new((incarnation * 2 + u64::from(actor)) * 16 + e, 360))
+        .collect()
 }
 
 fn publish(run_id: &str, actor: u32) {
@@ -37,32 +72,14 @@ fn publish(run_id: &str, actor: u32) {
     let publisher =
         services::transitions_publisher(&service, &ns, stopping, Duration::from_secs(2))
             .expect("publisher");
-    let mut streams: Vec<SyntheticStream> = (0..4)
-        .map(|e| SyntheticStream::new(u64::from(actor) * 16 + e, 360))
-        .collect();
-    let mut batch = Box::new(TransitionBatch {
-        layout_version: LAYOUT_VERSION,
-        actor_id: actor,
-        incarnation: 1,
-        sequence: 0,
-        sent_before: 0,
-        policy_version: 1,
-        round: 0,
-        len: TRANSITIONS_PER_BATCH as u32,
-        flags: 0,
-        transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
-    });
+    let mut streams = streams(actor, 1);
+    let mut batch = empty_batch(actor, 1);
     use iceoryx2::prelude::PortFactory as _;
     while service.dynamic_config().number_of_subscribers() == 0 {
         std::thread::sleep(Duration::from_millis(5));
     }
-    for seq in 0..BATCHES_PER_ACTOR {
-        let stream = &mut streams[(seq % 4) as usize];
-        for t in batch.transitions.iter_mut() {
-            *t = stream.next_transition();
-        }
-        batch.sequence = seq;
-        batch.sent_before = seq * TRANSITIONS_PER_BATCH as u64;
+    for sequence in 0..BATCHES_PER_ACTOR {
+        write_batch(&mut batch, &mut streams, sequence);
         services::send_retrying(&publisher, &*batch).expect("send");
     }
 }
@@ -79,6 +96,17 @@ fn main() {
     let ns = RunNamespace::new(&run_id).expect("run id");
     let dir = std::env::temp_dir().join(&run_id);
     let mut server = ReplayServer::new(&config, 2, RunDir::new(&dir, &run_id)).expect("server");
+    // Fill the table with an earlier life of actor 0 (the publishers' new life starts their
+    // accounting afresh).
+    let mut fill = empty_batch(0, 0);
+    let mut fill_streams = streams(0, 0);
+    let mut sequence = 0;
+    while server.table().len() < config.replay.capacity {
+        write_batch(&mut fill, &mut fill_streams, sequence);
+        server.receive_batch(&fill);
+        sequence += 1;
+    }
+    let before = server.stats();
     let node = ns.quiet_node("bench-replay").expect("node");
     let services: Vec<_> = (0..2)
         .map(|a| services::open_transitions(&node, &ns, &config, a).expect("service"))
@@ -102,19 +130,15 @@ fn main() {
         })
         .collect();
     let expected = 2 * BATCHES_PER_ACTOR * TRANSITIONS_PER_BATCH as u64;
+    let received = |server: &ReplayServer| server.stats().received - before.received;
     let mut start = None;
     let deadline = Instant::now() + Duration::from_secs(300);
-    while server.stats().received < expected && Instant::now() < deadline {
-        let mut any = false;
-        for subscriber in &subscribers {
-            if let Some(sample) = subscriber.receive().expect("receive") {
-                start.get_or_insert_with(Instant::now);
-                server.receive_batch(sample.payload());
-                any = true;
-            }
-        }
-        if !any {
-            std::hint::spin_loop();
+    while received(&server) < expected && Instant::now() < deadline {
+        // The server's own turn: every actor in turn, then a sleep when all were empty.
+        if server.ingest(&subscribers).expect("ingest") {
+            start.get_or_insert_with(Instant::now);
+        } else {
+            std::thread::sleep(IDLE_SLEEP);
         }
     }
     let elapsed = start.map_or(0.0, |s| s.elapsed().as_secs_f64());
@@ -122,13 +146,13 @@ fn main() {
         let _ = c.wait();
     }
     let stats = server.stats();
+    let got = received(&server);
     println!(
-        "ingest from 2 actor processes over iceoryx2: {:.2} M transitions/s ({} received of {expected} sent, {} lost, {} sequence gaps, {} stored)",
-        stats.received as f64 / elapsed / 1e6,
-        stats.received,
-        stats.lost + (expected - stats.received),
+        "ingest from 2 actor processes over iceoryx2: {:.2} M transitions/s into a full 1 M table ({got} received of {expected} sent, {} lost, {} sequence gaps, {} stored)",
+        got as f64 / elapsed / 1e6,
+        stats.lost + (expected - got),
         stats.sequence_gaps,
-        stats.inserted
+        stats.inserted - before.inserted
     );
     drop(subscribers);
     drop(services);

@@ -30,6 +30,8 @@ use throng_shared::wire::{
 
 /// Batches ingested per turn of the loop at most, so that sample requests are answered often.
 const BATCHES_PER_TURN: usize = 64;
+/// How long the service loop sleeps when a turn found nothing to do.
+pub const IDLE_SLEEP: Duration = Duration::from_micros(100);
 /// Priority updates between two runs of the sum tree's drift guard.
 const DRIFT_CHECK_EVERY: u64 = 1 << 20;
 
@@ -396,7 +398,7 @@ impl ReplayServer {
             }
             worked |= writer.poll();
             if !worked {
-                std::thread::sleep(Duration::from_micros(100));
+                std::thread::sleep(IDLE_SLEEP);
             }
         }
         // Whatever is still buffered is taken in before the final snapshot, so that nothing the
@@ -473,7 +475,7 @@ impl ReplayServer {
 
     /// Takes in up to [`BATCHES_PER_TURN`] batches while the limiter allows, one actor after
     /// the other, so that every actor gets its share when ingest is held back.
-    fn ingest(&mut self, subscribers: &[Subscriber<Ipc, TransitionBatch, ()>]) -> Result<bool> {
+    pub fn ingest(&mut self, subscribers: &[Subscriber<Ipc, TransitionBatch, ()>]) -> Result<bool> {
         let n = subscribers.len();
         let mut taken = 0;
         let mut idle = 0;

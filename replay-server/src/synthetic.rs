@@ -37,34 +37,38 @@ impl SyntheticStream {
         }
     }
 
-    fn obs(&self, newest: u64) -> Observation {
-        let mut obs = Observation::ZERO;
+    /// Writes the observation whose newest frame is step `newest` into `obs`.
+    fn write_obs(&self, newest: u64, obs: &mut Observation) {
         for f in 0..FRAMES {
             let step = (newest + f as u64).saturating_sub(FRAMES as u64 - 1);
             obs.scans[f] = self.scans[(step % DISTINCT as u64) as usize];
             obs.scan_ids[f] = mix64(self.seed.wrapping_mul(0x9e37_79b9) ^ step);
         }
         obs.state = [newest as f32 * 1e-3; STATE_DIM];
-        obs
     }
 
     /// The next 3-step transition (its reward is its step number).
     pub fn next_transition(&mut self) -> Transition {
-        let t = self.step;
+        let mut t = Transition::ZERO;
+        self.write_next(&mut t);
+        t
+    }
+
+    /// [`SyntheticStream::next_transition`] written in place (as into a loaned sample).
+    pub fn write_next(&mut self, t: &mut Transition) {
+        let step = self.step;
         self.step += 1;
-        Transition {
-            obs: self.obs(t),
-            next_obs: self.obs(t + 3),
-            action: [0.0; ACTION_DIM],
-            action_index: (t % 18) as u32,
-            reward: t as f32,
-            discount: 0.97,
-            priority: if t.is_multiple_of(2) {
-                0.5
-            } else {
-                NO_PRIORITY
-            },
-            steps: 3,
-        }
+        self.write_obs(step, &mut t.obs);
+        self.write_obs(step + 3, &mut t.next_obs);
+        t.action = [0.0; ACTION_DIM];
+        t.action_index = (step % 18) as u32;
+        t.reward = step as f32;
+        t.discount = 0.97;
+        t.priority = if step.is_multiple_of(2) {
+            0.5
+        } else {
+            NO_PRIORITY
+        };
+        t.steps = 3;
     }
 }

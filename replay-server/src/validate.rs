@@ -47,6 +47,11 @@ impl Validator {
 
     /// Whether `t` may be stored.
     pub fn check(&self, t: &Transition) -> Result<(), RejectReason> {
+        // The scans first: they begin the transition, so reading it front to back lets the
+        // CPU stream the whole of it in.
+        if range_excess(t, self.beams, self.max_range_mm) != 0 {
+            return Err(RejectReason::RangeOutOfBounds);
+        }
         let floats = t
             .obs
             .state
@@ -58,9 +63,6 @@ impl Validator {
             if !v.is_finite() {
                 return Err(RejectReason::NonFinite);
             }
-        }
-        if range_excess(t, self.beams, self.max_range_mm) != 0 {
-            return Err(RejectReason::RangeOutOfBounds);
         }
         let in_space = match self.algorithm {
             Algorithm::Dqn => t.action_index < self.discrete_actions,

@@ -205,6 +205,11 @@ pub fn open_transitions(
         .map_err(|e| open_error(ns, &name, e))
 }
 
+/// Retries of a blocked transitions send that only yield before each retry sleeps.
+const BACKPRESSURE_YIELDS: u64 = 16;
+/// The sleep before each later retry.
+const BACKPRESSURE_SLEEP: std::time::Duration = std::time::Duration::from_micros(100);
+
 /// The publisher side of `transitions`: blocks (back-pressure) rather than dropping, except
 /// once the process is stopping: then a send that has waited `timeout` for buffer space gives
 /// up (`SendError::UnableToDeliver`), so a stopping actor is never held forever by a replay
@@ -226,10 +231,16 @@ pub fn transitions_publisher(
                 stopping.store(true, std::sync::atomic::Ordering::Relaxed);
             }
             if stopping.load(std::sync::atomic::Ordering::Relaxed) && info.elapsed_time >= timeout {
-                BackpressureAction::DiscardDataAndFail
-            } else {
-                BackpressureAction::Retry
+                return BackpressureAction::DiscardDataAndFail;
             }
+            // iceoryx2 yields between retries, thousands of times before it sleeps: on a
+            // machine with fewer cores than processes that spinning takes the CPU from the
+            // replay server that would make room. A blocked actor sleeps instead (the buffer
+            // holds many batches, so a wake-up 100 µs late costs the server nothing).
+            if info.retries >= BACKPRESSURE_YIELDS {
+                std::thread::sleep(BACKPRESSURE_SLEEP);
+            }
+            BackpressureAction::Retry
         })
         .create()
         .map_err(|e| open_error(ns, "transitions", e))
