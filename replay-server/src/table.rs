@@ -12,8 +12,9 @@
 //! - Compact storage: ranges stay u16 millimetres, and every scan is stored once however many
 //!   transitions refer to it (consecutive observations share FRAMES − 1 scans, and an n-step
 //!   transition's next observation is a later transition's observation). Scans are found by
-//!   the ids the actors give them, compared in full before they are shared, and reference-
-//!   counted so that evicting a transition frees what nothing else uses.
+//!   the ids the actors give them among the recently stored ones (sharing only happens between
+//!   neighbours in a stream), compared in full before they are shared, and reference-counted
+//!   so that evicting a transition frees what nothing else uses.
 
 use crate::blocks::BlockVec;
 use crate::sum_tree::{SumTree, prefetch};
@@ -317,7 +318,7 @@ impl Table {
         self.counters
     }
 
-    /// Bytes the table holds (storage, tree and index).
+    /// Bytes the table holds (storage, tree and the recent-scan cache).
     pub fn bytes(&self) -> usize {
         self.slots.bytes() + self.scans.bytes() + self.tree.bytes()
     }
