@@ -71,7 +71,7 @@ pub struct SumTree {
     /// Levels from the top down to the leaves. Level 0 is one group (its lane 0 is the root);
     /// the children of node n of level l are group n of level l + 1.
     levels: Vec<Vec<Group>>,
-    /// Nodes of the current level during a batched walk (kept to avoid allocating).
+    /// The nodes of one level during [`SumTree::set_many`] (kept to avoid allocating).
     scratch: Vec<usize>,
 }
 

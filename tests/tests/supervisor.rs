@@ -121,10 +121,17 @@ fn a_killed_learner_resumes_from_its_checkpoint() {
     assert!(wait_until(Duration::from_secs(30), || {
         pids(&run)["learner"].as_u64().is_some_and(|p| p != old)
     }));
+    // The killed learner writes no more metrics: what they show now is where it stopped.
+    let at_kill = updates(&run);
     assert!(
         wait_until(Duration::from_secs(120), || log_of(&run, "learner")
             .contains("resumed")),
         "{}",
+        log_of(&run, "learner")
+    );
+    assert!(
+        wait_until(Duration::from_secs(120), || updates(&run) > at_kill),
+        "the resumed learner did not get past {at_kill} updates:\n{}",
         log_of(&run, "learner")
     );
     stop(&run, sup);
