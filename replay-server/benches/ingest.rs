@@ -38,7 +38,7 @@ fn write_batch(batch: &mut TransitionBatch, streams: &mut [SyntheticStream], seq
     batch.sent_before = sequence * TRANSITIONS_PER_BATCH as u64;
 }
 
-/// An empty batch of `actor` (first life).
+/// An empty batch of `actor` in its life `incarnation`.
 fn empty_batch(actor: u32, incarnation: u64) -> Box<TransitionBatch> {
     Box::new(TransitionBatch {
         layout_version: LAYOUT_VERSION,
