@@ -1,5 +1,6 @@
 //! The actor process: K environments stepped together under one batched forward pass of the
-//! current network, exploring (ε-greedy for DQN, Ornstein–Uhlenbeck noise for DDPG), sending
+//! current network, exploring (ε-greedy for DQN, Gaussian or Ornstein–Uhlenbeck noise for
+//! DDPG and TD3), sending
 //! n-step transitions to the replay server, pulling new weights without blocking, and
 //! publishing every finished episode.
 //!
@@ -32,15 +33,15 @@ use crate::env::Env;
 use crate::nstep::{Ending, NStepBuffer, Step};
 use crate::policy::{LearnedNetwork, argmax};
 use crate::robot::Command;
-use throng_shared::config::{Algorithm, Config, EpsilonSchedule};
-use throng_shared::network::{ObservationBatch, device};
-use throng_shared::run::RunDir;
+use throng_shared::config::{ActionNoise, Algorithm, Config, EpsilonSchedule};
+use throng_shared::network::{ObservationBatch, device, project_action};
+use throng_shared::run::{CounterFile, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
 use throng_shared::weights;
 use throng_shared::wire::{
-    ACTION_DIM, END_OF_ROUND, EpisodeStats, LAYOUT_VERSION, NO_ACTION_INDEX, NO_PRIORITY,
-    Transition, TransitionBatch, WeightsHeader,
+    ACTION_DIM, END_OF_ROUND, EpisodeStats, LAYOUT_VERSION, MAX_PRIORITY, NO_ACTION_INDEX,
+    NO_PRIORITY, Transition, TransitionBatch, WeightsHeader,
 };
 
 /// Who this actor is within the run.
@@ -87,12 +88,42 @@ pub struct ActorReport {
     pub steps_per_second: f64,
     /// Lockstep rounds completed.
     pub rounds: u64,
+    /// Env steps whose transitions were never sent: the steps pending in the n-step buffers
+    /// when a lockstep run ended (its last round was complete without them). Asynchronous
+    /// actors send those at exit, truncated. env_steps = transitions_sent + this.
+    pub transitions_held_at_exit: u64,
 }
 
-/// Ornstein–Uhlenbeck noise for one environment, in units of the velocity limits.
+/// The exploration noise of one environment (Gaussian, or Ornstein–Uhlenbeck's state), in
+/// units of the velocity limits.
 #[derive(Debug, Clone)]
 struct OuNoise {
     state: [f64; ACTION_DIM],
+}
+
+impl OuNoise {
+    /// μ(s) + this step's noise, through the projection μ's own output went through
+    /// (`project_action`): the action the robot executes. Gaussian noise is drawn afresh;
+    /// Ornstein–Uhlenbeck's state x moves by −θx + σ·N(0, 1).
+    fn perturb(
+        &mut self,
+        mu: &[f32],
+        kind: ActionNoise,
+        sigma: f64,
+        theta: f64,
+        rng: &mut Rng,
+    ) -> [f32; ACTION_DIM] {
+        let mut action = [0f32; ACTION_DIM];
+        for ((a, &m), x) in action.iter_mut().zip(mu).zip(&mut self.state) {
+            *x = match kind {
+                ActionNoise::Gaussian => sigma * rng.normal(),
+                ActionNoise::OrnsteinUhlenbeck => *x - theta * *x + sigma * rng.normal(),
+            };
+            *a = (f64::from(m) + *x) as f32;
+        }
+        project_action(&mut action);
+        action
+    }
 }
 
 /// Batches transitions into numbered `TransitionBatch`es and sends them, holding what no
@@ -105,6 +136,8 @@ struct TransitionSender {
     retry_capacity: usize,
     sequence: u64,
     sealed: u64,
+    /// `sealed`, kept in the run's reports so that it survives a kill.
+    sent_counter: CounterFile,
     report_dropped: u64,
     send_wait: Duration,
 }
@@ -131,6 +164,9 @@ impl TransitionSender {
         b.round = round;
         self.sequence += 1;
         self.sealed += u64::from(b.len);
+        self.sent_counter
+            .set(self.sealed)
+            .context("updating the sent counter")?;
         self.drain()?;
         if self.retry.is_empty() && self.listening() {
             if !send(&self.publisher, &self.staging, &mut self.send_wait)? {
@@ -277,15 +313,32 @@ impl Actor {
         self.noise[i].state = [0.0; ACTION_DIM];
     }
 
-    /// ε of this actor now (DQN).
-    pub fn epsilon(&self) -> f64 {
+    /// ε of environment `env` of this actor now (DQN). The Ape-X ladder
+    /// ε_j = base^(1 + α·j/(N − 1)) runs over all N = actors × envs environments of the run
+    /// (j = actor · envs + env): Ape-X spread it over hundreds of actors, and a ladder over two
+    /// actors would leave half the data nearly greedy. During the first
+    /// `exploration.warmup_steps` env steps of the actor, ε falls linearly from 1 to ε_j: the
+    /// greedy policy of a fresh network repeats one command everywhere.
+    pub fn epsilon(&self, env: usize) -> f64 {
         let x = &self.config.exploration;
         match x.schedule {
             EpsilonSchedule::ApeX => {
-                let n = self.identity.actors.max(1);
-                let i = f64::from(self.identity.actor_id);
-                let spread = if n > 1 { i / f64::from(n - 1) } else { 0.0 };
-                x.base.powf(1.0 + x.alpha * spread)
+                let envs = self.envs.len() as u64;
+                let n = u64::from(self.identity.actors.max(1)) * envs;
+                let j = u64::from(self.identity.actor_id) * envs + env as u64;
+                let spread = if n > 1 {
+                    j as f64 / (n - 1) as f64
+                } else {
+                    0.0
+                };
+                let ladder = x.base.powf(1.0 + x.alpha * spread);
+                // Warm-up: from 1 (every command tried everywhere) down to the ladder.
+                let warm = if x.warmup_steps > 0 {
+                    (1.0 - self.report.env_steps as f64 / x.warmup_steps as f64).max(0.0)
+                } else {
+                    0.0
+                };
+                ladder + (1.0 - ladder) * warm
             }
             EpsilonSchedule::Linear => {
                 let frac = (self.report.env_steps as f64 / x.linear_steps.max(1) as f64).min(1.0);
@@ -297,20 +350,32 @@ impl Actor {
     /// σ of the exploration noise now (DDPG).
     fn noise_sigma(&self) -> f64 {
         let d = &self.config.ddpg;
-        let frac = (self.report.env_steps as f64 / d.ou_decay_steps.max(1) as f64).min(1.0);
-        d.ou_sigma + (d.ou_sigma_min - d.ou_sigma) * frac
+        let frac = (self.report.env_steps as f64 / d.noise_decay_steps.max(1) as f64).min(1.0);
+        d.noise_sigma + (d.noise_sigma_min - d.noise_sigma) * frac
     }
 
-    /// The exploration rate reported with episodes: ε, or the noise σ.
-    fn exploration(&self) -> f64 {
+    /// The exploration rate of environment `env`, reported with its episodes: ε, or the noise σ.
+    fn exploration(&self, env: usize) -> f64 {
         match self.config.run.algorithm {
-            Algorithm::Dqn => self.epsilon(),
-            Algorithm::Ddpg => self.noise_sigma(),
+            Algorithm::Dqn => self.epsilon(env),
+            Algorithm::Ddpg | Algorithm::Td3 => self.noise_sigma(),
         }
     }
 
     /// Applies a weights message; refused ones are counted and the old weights kept.
     fn apply_weights(&mut self, header: &WeightsHeader, values: &[f32]) -> bool {
+        let crowd = header.pedestrians as usize;
+        let stages = &self.config.curriculum.stages;
+        if crowd != self.config.scenario.pedestrians
+            && !stages.iter().any(|s| s.pedestrians == crowd)
+        {
+            self.report.weights_rejected += 1;
+            tracing::warn!(
+                "refused weights version {}: a crowd of {crowd} is no stage of this run",
+                header.version
+            );
+            return false;
+        }
         if let Err(e) =
             weights::verify(header, values, self.layout_id).and_then(|()| self.network.load(values))
         {
@@ -360,10 +425,10 @@ impl Actor {
         self.network
             .forward(&self.batch, &self.device, &mut self.outputs);
         let width = self.outputs.len() / self.envs.len();
-        let epsilon = self.epsilon();
         let sigma = self.noise_sigma();
         let initial_priorities = self.config.actor.initial_priorities;
-        let (theta, limits) = (self.config.ddpg.ou_theta, self.config.robot.clone());
+        let (theta, noise_kind) = (self.config.ddpg.ou_theta, self.config.ddpg.noise);
+        let limits = self.config.robot.clone();
 
         for i in 0..self.envs.len() {
             let row = &self.outputs[i * width..(i + 1) * width];
@@ -371,9 +436,10 @@ impl Actor {
                 LearnedNetwork::Q(_, grid) => {
                     let max_q = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
                     for (mut t, q) in self.awaiting[i].drain(..) {
-                        t.priority = (t.reward + t.discount * max_q - q).abs();
+                        t.priority = (t.reward + t.discount * max_q - q).abs().min(MAX_PRIORITY);
                         sender.push(t, self.version, self.round)?;
                     }
+                    let epsilon = self.epsilon(i);
                     let rng = &mut self.explore_rng[i];
                     let index = if rng.chance(epsilon) {
                         rng.below(grid.len() as u64) as usize
@@ -383,13 +449,14 @@ impl Actor {
                     (grid.command(index), index as u32, row[index])
                 }
                 LearnedNetwork::Policy(_) => {
-                    let rng = &mut self.explore_rng[i];
-                    let noise = &mut self.noise[i].state;
-                    let mut action = [0f32; ACTION_DIM];
-                    for (d, a) in action.iter_mut().enumerate().take(width) {
-                        noise[d] += -theta * noise[d] + sigma * rng.normal();
-                        *a = (f64::from(row[d]) + noise[d]).clamp(-1.0, 1.0) as f32;
-                    }
+                    let action = self.noise[i].perturb(
+                        &row[..width],
+                        noise_kind,
+                        sigma,
+                        theta,
+                        &mut self.explore_rng[i],
+                    );
+                    // The transition stores `command.normalized`: exactly this action.
                     (
                         Command::from_normalized(&action, &limits),
                         NO_ACTION_INDEX,
@@ -422,7 +489,7 @@ impl Actor {
                 if !(discrete && initial_priorities) {
                     t.priority = NO_PRIORITY;
                 } else if t.discount == 0.0 {
-                    t.priority = (t.reward - q).abs();
+                    t.priority = (t.reward - q).abs().min(MAX_PRIORITY);
                 } else if ending.is_none() {
                     awaiting.push((t, q));
                     return;
@@ -456,7 +523,7 @@ impl Actor {
                     min_gap: s.min_gap.min(self.config.laser.max_range) as f32,
                     discomfort_steps: s.discomfort_steps,
                     pedestrians: s.pedestrians,
-                    exploration: self.exploration() as f32,
+                    exploration: self.exploration(i) as f32,
                     round: self.round as u32,
                 };
                 services::send_retrying(episodes, &stats).context("publishing an episode")?;
@@ -502,6 +569,9 @@ impl Actor {
             transitions: [Transition::ZERO; throng_shared::wire::TRANSITIONS_PER_BATCH],
         });
         staging.len = 0;
+        let counter_path = self
+            .run_dir
+            .sent_counter_file(self.identity.actor_id, std::process::id());
         let mut sender = TransitionSender {
             publisher,
             service: transitions,
@@ -510,6 +580,8 @@ impl Actor {
             retry_capacity: self.config.actor.retry_buffer,
             sequence: 0,
             sealed: 0,
+            sent_counter: CounterFile::create(&counter_path)
+                .with_context(|| format!("creating {}", counter_path.display()))?,
             report_dropped: 0,
             send_wait: Duration::ZERO,
         };
@@ -524,9 +596,14 @@ impl Actor {
             std::thread::sleep(Duration::from_millis(20));
             self.poll_weights(&weights_sub)?;
         }
+        // The first episodes were laid out before the weights said which curriculum stage the
+        // run is in: start them again with its crowd (same seeds, same episode numbers).
+        for i in 0..self.envs.len() {
+            self.start_episode(i);
+        }
         tracing::info!(
             version = self.version,
-            epsilon = self.epsilon(),
+            epsilon_first_env = self.epsilon(0),
             envs = self.envs.len(),
             "acting"
         );
@@ -595,6 +672,7 @@ impl Actor {
     /// Sends what is held (in lockstep mode the round's batches went already) and writes the
     /// report.
     fn finish(mut self, sender: &mut TransitionSender) -> Result<ActorReport> {
+        self.flush_pending(sender)?;
         if sender.staging.len > 0 {
             sender.seal_and_send(0, self.version, self.round)?;
         }
@@ -634,6 +712,28 @@ impl Actor {
     }
 }
 
+impl Actor {
+    /// Sends the transitions still waiting for a priority (with none: the replay gives them its
+    /// maximum) and every environment's pending n-step steps, truncated. A lockstep run counts
+    /// them instead: its last round is complete, and a batch after it would never be inserted.
+    fn flush_pending(&mut self, sender: &mut TransitionSender) -> Result<()> {
+        let (version, round) = (self.version, self.round);
+        for i in 0..self.envs.len() {
+            let mut owed: Vec<Transition> = self.awaiting[i].drain(..).map(|(t, _)| t).collect();
+            self.nstep[i].truncate(self.envs[i].observation(), |t, _| owed.push(t));
+            if self.config.lockstep.enabled {
+                self.report.transitions_held_at_exit += owed.len() as u64;
+                continue;
+            }
+            for mut t in owed {
+                t.priority = NO_PRIORITY;
+                sender.push(t, version, round)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Checks the actor's arguments against the configuration.
 pub fn check_identity(config: &Config, identity: &ActorIdentity) -> Result<()> {
     if identity.actors == 0 || identity.actor_id >= identity.actors {
@@ -651,4 +751,40 @@ pub fn check_identity(config: &Config, identity: &ActorIdentity) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stored_action_is_the_projected_noisy_action_the_robot_executes() {
+        let limits = Config::default().robot;
+        let mut rng = Rng::new(1);
+        for kind in [ActionNoise::Gaussian, ActionNoise::OrnsteinUhlenbeck] {
+            let mut noise = OuNoise {
+                state: [0.0; ACTION_DIM],
+            };
+            for _ in 0..1000 {
+                // μ(s) anywhere on the unit disc, noise large enough to leave it often.
+                let mu = [rng.range(-0.8, 0.8) as f32, rng.range(-0.8, 0.8) as f32];
+                let mut draws = rng.clone();
+                let action = noise.perturb(&mu, kind, 0.5, 0.15, &mut rng);
+                assert!(action[0].hypot(action[1]) <= 1.0 + 1e-6, "{action:?}");
+                // What the actor stores (`command.normalized`) is this action, bit for bit.
+                let command = Command::from_normalized(&action, &limits);
+                assert_eq!(command.normalized(&limits), action);
+                assert!(command.vx.hypot(command.vy) <= limits.max_speed * (1.0 + 1e-6));
+                if kind == ActionNoise::Gaussian {
+                    // ... and it is project(μ + σ·N(0, 1)).
+                    let mut expected = [0f32; ACTION_DIM];
+                    for (e, m) in expected.iter_mut().zip(mu) {
+                        *e = (f64::from(m) + 0.5 * draws.normal()) as f32;
+                    }
+                    project_action(&mut expected);
+                    assert_eq!(action, expected);
+                }
+            }
+        }
+    }
 }

@@ -2,7 +2,7 @@
 //! one control step at a time. An episode is a pure function of its seed and the commands.
 //!
 //! A step: the robot and the pedestrians advance together in `pedestrians.substeps` sub-steps
-//! (collisions are checked after each), the laser scans, the observation shifts in the new
+//! (collisions and arrival are checked after each), the laser scans, the observation shifts in the new
 //! scan, and the reward and the episode's statistics are updated. Nothing is allocated per step.
 
 use crate::crowd::{Body, Crowd};
@@ -14,9 +14,6 @@ use crate::scenario::Scenario;
 use throng_shared::config::{Config, EpisodeConfig, RewardConfig};
 use throng_shared::seed::{Rng, mix64};
 use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM};
-
-/// A robot moving toward a person slower than this (m/s) when they touch was struck by them.
-const STRUCK_SPEED: f64 = 0.05;
 
 /// What one step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -175,15 +172,20 @@ impl Env {
             self.crowd.step(dt, body, self.scenario.map());
             self.retarget_pedestrians();
             outcome = self.collision();
+            // The waypoint counts as reached when the robot passes within the tolerance at any
+            // sub-step, not only where the control step happens to end (at 1.2 m/s a 0.25 s
+            // step covers the whole 0.3 m tolerance).
+            if outcome.is_none()
+                && (self.goal - self.robot.position).norm() <= self.episode.goal_tolerance
+            {
+                outcome = Some(Outcome::Success);
+            }
             if outcome.is_some() {
                 break;
             }
         }
         self.summary.steps += 1;
         let distance = (self.goal - self.robot.position).norm();
-        if outcome.is_none() && distance <= self.episode.goal_tolerance {
-            outcome = Some(Outcome::Success);
-        }
         if outcome.is_none() && self.summary.steps >= self.max_steps {
             outcome = Some(Outcome::Timeout);
         }
@@ -279,22 +281,16 @@ impl Env {
         }
         let contact = r + self.crowd.radius();
         let velocity = self.robot.world_velocity();
-        self.crowd.position.iter().find_map(|q| {
-            let d = q - p;
-            let dist = d.norm();
-            (dist < contact).then(|| {
-                let toward = if dist > 1e-12 {
-                    velocity.dot(&(d / dist))
-                } else {
-                    0.0
-                };
-                if toward > STRUCK_SPEED {
-                    Outcome::PersonCollision
-                } else {
-                    Outcome::StruckFromBehind
-                }
+        let crowd = &self.crowd;
+        crowd
+            .position
+            .iter()
+            .zip(&crowd.velocity)
+            .find_map(|(q, person_velocity)| {
+                let d = q - p;
+                let dist = d.norm();
+                (dist < contact).then(|| blame(velocity, *person_velocity, d))
             })
-        })
     }
 
     /// Edge-to-edge gap between the robot and the nearest person.
@@ -348,14 +344,40 @@ impl Env {
         } else {
             0.0
         };
+        // The goal vector clipped to 1 m: near the goal, where arriving is decided, it moves by
+        // the metre while distance / max range moves by the tenth of one.
+        let near = distance.min(1.0);
         self.observation.state = [
             (distance / self.laser.max_range()) as f32,
             cos as f32,
             sin as f32,
+            (cos * near) as f32,
+            (sin * near) as f32,
             (v.vx / limits.max_speed) as f32,
             (v.vy / limits.max_speed) as f32,
             turn as f32,
         ];
+    }
+}
+
+/// Who caused a contact between the robot (velocity `robot`) and a person (velocity `person`)
+/// at `offset` from the robot: whoever closes the gap faster along the contact normal. The
+/// robot is at fault (`PersonCollision`) when it moves toward the person and faster than the
+/// person moves toward it; otherwise the person walked into it (`StruckFromBehind`), so a
+/// running pedestrian hitting a nearly stopped robot is the pedestrian's doing, and a robot at
+/// rest is never at fault.
+pub fn blame(robot: Vec2, person: Vec2, offset: Vec2) -> Outcome {
+    let norm = offset.norm();
+    if norm <= 1e-12 {
+        return Outcome::StruckFromBehind;
+    }
+    let normal = offset / norm;
+    let robot_closing = robot.dot(&normal);
+    let person_closing = -person.dot(&normal);
+    if robot_closing > 0.0 && robot_closing > person_closing {
+        Outcome::PersonCollision
+    } else {
+        Outcome::StruckFromBehind
     }
 }
 
@@ -482,6 +504,40 @@ mod tests {
                 assert!(p.y.abs() <= h.width / 2.0 - r + 1e-6, "y {p}");
             }
         }
+    }
+
+    #[test]
+    fn blame_goes_to_whoever_closes_the_gap_faster() {
+        let ahead = Vec2::new(0.5, 0.0); // the person is 0.5 m in front of the robot
+        // A running pedestrian hits a robot creeping toward them: the pedestrian's doing.
+        assert_eq!(
+            blame(Vec2::new(0.1, 0.0), Vec2::new(-2.0, 0.0), ahead),
+            Outcome::StruckFromBehind
+        );
+        // The robot drives into a person walking slowly toward it: the robot's.
+        assert_eq!(
+            blame(Vec2::new(1.2, 0.0), Vec2::new(-0.5, 0.0), ahead),
+            Outcome::PersonCollision
+        );
+        // The robot catches up with a slower person walking away: the robot's.
+        assert_eq!(
+            blame(Vec2::new(1.2, 0.0), Vec2::new(0.8, 0.0), ahead),
+            Outcome::PersonCollision
+        );
+        // A faster person catches up with the robot from behind: theirs.
+        assert_eq!(
+            blame(
+                Vec2::new(0.6, 0.0),
+                Vec2::new(1.5, 0.0),
+                Vec2::new(-0.5, 0.0)
+            ),
+            Outcome::StruckFromBehind
+        );
+        // Sideways motion does not close the gap.
+        assert_eq!(
+            blame(Vec2::new(0.0, 1.2), Vec2::new(-0.3, 0.0), ahead),
+            Outcome::StruckFromBehind
+        );
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `actor`: runs one actor of a training run, or evaluates, renders and benchmarks policies.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
@@ -40,6 +40,25 @@ struct ConfigArgs {
 impl ConfigArgs {
     fn load(&self) -> Result<Config> {
         Ok(Config::load(self.config.as_deref(), &self.overrides)?)
+    }
+
+    /// The configuration to run `policy` in: without `--config`, a learned policy's own
+    /// training configuration (its scenario, robot and laser: a shipped model needs nothing
+    /// handed in), with the `--set` overrides on top; otherwise as [`ConfigArgs::load`].
+    fn load_for(&self, policy: &str) -> Result<Config> {
+        let file = match (&self.config, policy) {
+            (Some(_), _) | (None, "sfm" | "random") => None,
+            (None, path) => throng_actor::policy::find_policy_file(Path::new(path)),
+        };
+        let Some(file) = file else {
+            return self.load();
+        };
+        let trained = throng_shared::weights::PolicyFile::read(&file)?.config;
+        Ok(Config::from_toml_with(
+            &trained.to_toml(),
+            &file.display().to_string(),
+            &self.overrides,
+        )?)
     }
 }
 
@@ -267,7 +286,7 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             json,
         } => {
-            let config = scenario.apply(&config.load()?)?;
+            let config = scenario.apply(&config.load_for(&policy)?)?;
             let make = make_policy(&policy, &config)?;
             let threads = threads
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -293,12 +312,16 @@ fn run(cli: Cli) -> Result<()> {
             out,
             frame_steps,
         } => {
-            let config = scenario.apply(&config.load()?)?;
+            let config = scenario.apply(&config.load_for(&policy)?)?;
             let mut policy_now = make_policy(&policy, &config)?();
             let mut env = Env::new(&config);
             let trace = render::record(&mut env, &mut policy_now, seed);
+            // The policy's name, not its whole path, titles the picture.
+            let name = Path::new(&policy)
+                .file_name()
+                .map_or(policy.clone(), |n| n.to_string_lossy().into_owned());
             let what = format!(
-                "{policy} | {:?} | {} people | seed {seed}",
+                "{name} | {:?} | {} people | seed {seed}",
                 config.scenario.name, config.scenario.pedestrians
             );
             match out.extension().and_then(|e| e.to_str()) {

@@ -84,6 +84,19 @@ impl NStepBuffer {
         }
     }
 
+    /// Hands every pending step to `emit` as a truncated transition (k < n rewards, bootstrapped
+    /// from `next_obs`, the environment's current observation): what an actor that stops in
+    /// the middle of an episode still owes the replay.
+    pub fn truncate(&mut self, next_obs: &Observation, mut emit: impl FnMut(Transition, f32)) {
+        while !self.pending.is_empty() {
+            emit(
+                self.front_transition(next_obs, Some(Ending::Truncated)),
+                self.pending[0].q_taken,
+            );
+            self.pending.pop_front();
+        }
+    }
+
     /// Steps pending (fewer than n).
     pub fn len(&self) -> usize {
         self.pending.len()

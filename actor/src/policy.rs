@@ -105,7 +105,9 @@ impl LearnedNetwork {
             Algorithm::Dqn => {
                 LearnedNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot))
             }
-            Algorithm::Ddpg => LearnedNetwork::Policy(PolicyNetwork::new(&spec, device)),
+            Algorithm::Ddpg | Algorithm::Td3 => {
+                LearnedNetwork::Policy(PolicyNetwork::new(&spec, device))
+            }
         }
     }
 
@@ -259,14 +261,16 @@ pub enum PolicyError {
     },
 }
 
-/// Finds the policy file `path` names: the file itself, `path/policy.weights` (a checkpoint),
-/// or the newest complete checkpoint's under `path/checkpoints/` (a run).
+/// Finds the policy file `path` names: the file itself, `path/policy.weights` (a complete
+/// checkpoint, or a shipped model's folder, which has no MANIFEST), or the newest complete
+/// checkpoint's under `path/checkpoints/` (a run).
 pub fn find_policy_file(path: &std::path::Path) -> Option<std::path::PathBuf> {
     if path.is_file() {
         return Some(path.to_path_buf());
     }
     let direct = path.join("policy.weights");
-    if direct.is_file() && path.join("DONE").is_file() {
+    let complete = path.join("DONE").is_file() || !path.join("MANIFEST").exists();
+    if direct.is_file() && complete {
         return Some(direct);
     }
     let mut checkpoints: Vec<std::path::PathBuf> = std::fs::read_dir(path.join("checkpoints"))

@@ -3,6 +3,7 @@
 
 use crate::geometry::{Vec2, rotate};
 use throng_shared::config::RobotConfig;
+use throng_shared::network::project_action;
 use throng_shared::wire::ACTION_DIM;
 
 /// A body-frame velocity command: forward, leftward (m/s) and turn rate (rad/s).
@@ -31,19 +32,19 @@ impl Command {
         ]
     }
 
-    /// The command from a continuous action in units of the limits (DDPG), clipped: components
-    /// to [-1, 1], then the linear speed to `max_speed`.
+    /// The command from a continuous action in units of the limits (DDPG, TD3), through the
+    /// one projection the networks use too ([`project_action`]): components into [-1, 1], the
+    /// linear speed to `max_speed`. `normalized` of the result gives the projected action back.
     pub fn from_normalized(action: &[f32], limits: &RobotConfig) -> Self {
-        let get = |i: usize| f64::from(action.get(i).copied().unwrap_or(0.0)).clamp(-1.0, 1.0);
-        let mut v = Vec2::new(get(0), get(1)) * limits.max_speed;
-        let speed = v.norm();
-        if speed > limits.max_speed {
-            v *= limits.max_speed / speed;
+        let mut a = [0f32; ACTION_DIM];
+        for (to, from) in a.iter_mut().zip(action) {
+            *to = *from;
         }
+        project_action(&mut a);
         Self {
-            vx: v.x,
-            vy: v.y,
-            omega: get(2) * limits.max_turn_rate,
+            vx: f64::from(a[0]) * limits.max_speed,
+            vy: f64::from(a[1]) * limits.max_speed,
+            omega: f64::from(a[2]) * limits.max_turn_rate,
         }
     }
 }
@@ -199,7 +200,9 @@ mod tests {
         let config = Config::default();
         let grid = ActionGrid::new(&config.robot);
         assert_eq!(grid.len(), config.discrete_actions());
-        assert_eq!(grid.len(), 18);
+        assert_eq!(grid.len(), 17);
+        // No stop: in a scene that does not move it would be absorbing for a greedy policy.
+        assert!(grid.commands().iter().all(|c| c.vx.hypot(c.vy) > 0.1));
         let max = config.robot.max_speed;
         assert!(grid.commands().iter().any(|c| (c.vy - max).abs() < 1e-9));
         assert!(grid.commands().iter().any(|c| (c.vy + max).abs() < 1e-9));
@@ -235,7 +238,8 @@ mod tests {
     fn continuous_actions_are_clipped_to_the_speed_limit() {
         let config = Config::default().robot;
         let c = Command::from_normalized(&[1.0, 1.0, 0.0], &config);
-        assert!((c.vx.hypot(c.vy) - config.max_speed).abs() < 1e-9);
+        // The projection runs in f32 (as the networks do): exact to its precision.
+        assert!((c.vx.hypot(c.vy) - config.max_speed).abs() < 1e-6);
         let back = c.normalized(&config);
         assert!((back[0] - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-6);
     }

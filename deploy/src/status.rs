@@ -89,7 +89,8 @@ impl Status {
             Some((t, steps, updates)) if now - t >= Duration::from_secs(5) => {
                 let dt = (now - t).as_secs_f64();
                 self.rates = (
-                    (self.replay.received - steps) as f64 / dt,
+                    // A restarted replay server restores an older count: never wrap below it.
+                    self.replay.received.saturating_sub(steps) as f64 / dt,
                     (self.learner.updates.saturating_sub(updates)) as f64 / dt,
                 );
                 self.rate_base = Some((now, self.replay.received, self.learner.updates));
@@ -118,7 +119,7 @@ impl Status {
         };
         let secs = elapsed.as_secs();
         format!(
-            "{:02}:{:02}:{:02} | steps {} ({:.0}/s) | updates {} ({:.0}/s) | replay {} | episodes {} | success {:.0}% (last {}) | weights v{} lag {:.1} | restarts {}",
+            "{:02}:{:02}:{:02} | transitions {} ({:.0}/s) | updates {} ({:.0}/s) | replay {} | episodes {} | success {:.0}% (last {}) | weights v{} lag {:.1} | restarts {}",
             secs / 3600,
             secs / 60 % 60,
             secs % 60,

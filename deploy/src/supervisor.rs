@@ -148,6 +148,15 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
         for child in children.iter_mut() {
             match child.check()? {
                 Check::Running | Check::Finished => {}
+                Check::Crashed(status) if launch.config.lockstep.enabled => {
+                    // A restarted process cannot rejoin the round its predecessor was in (the
+                    // round's inputs died with it): end the run now rather than wait forever.
+                    failure = Some(format!(
+                        "{} exited with {status} during a lockstep run, which cannot resume a round; stopping (see {})",
+                        child.role.name(),
+                        child.log().display()
+                    ));
+                }
                 Check::Crashed(status) => {
                     any_crashed = true;
                     tracing::warn!(
@@ -369,12 +378,12 @@ fn print_summary(
         let text = std::fs::read_to_string(run_dir.report_file(name)).ok()?;
         serde_json::from_str(&text).ok()
     };
-    let mut sent = 0;
     let mut versions = Vec::new();
+    let mut env_steps = 0;
     for i in 0..launch.actors {
         if let Some(r) = read(&format!("actor-{i}")) {
-            sent += r["transitions_sent"].as_u64().unwrap_or(0);
             versions.push(r["weights_loaded"].as_u64().unwrap_or(0));
+            env_steps += r["env_steps"].as_u64().unwrap_or(0);
         }
     }
     let replay = read("replay-server");
@@ -384,19 +393,24 @@ fn print_summary(
         launch.run_id,
         elapsed.as_secs_f64()
     );
+    // Every actor process (restarted ones and earlier sessions too) kept a counter file.
+    let (sent, processes) = run_dir.transitions_sent();
+    let field = |name: &str| replay.as_ref().map_or(0, |r| r[name].as_u64().unwrap_or(0));
+    let received = field("received");
+    let lost = sent.saturating_sub(received);
+    let gaps = field("lost");
     println!(
-        "  transitions: {sent} sent by {} actor(s), {} received, {} stored, {} lost",
+        "  transitions: {sent} sent by {processes} actor process(es) of {} actor(s), {received} received, {} stored, {lost} lost",
         launch.actors,
-        replay
-            .as_ref()
-            .map_or(0, |r| r["received"].as_u64().unwrap_or(0)),
-        replay
-            .as_ref()
-            .map_or(0, |r| r["inserted"].as_u64().unwrap_or(0)),
-        replay
-            .as_ref()
-            .map_or(0, |r| r["lost"].as_u64().unwrap_or(0)),
+        field("inserted"),
     );
+    if lost > 0 {
+        println!(
+            "    lost: {gaps} seen by the replay server as gaps (across its restarts and actors' full retry buffers), {} at the end of killed actor processes",
+            lost.saturating_sub(gaps)
+        );
+    }
+    println!("  env steps of the last actor processes: {env_steps}");
     println!(
         "  learner: {} updates, weights version {}; weight versions loaded per actor: {versions:?}",
         learner

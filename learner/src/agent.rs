@@ -1,5 +1,5 @@
-//! The agent the learner trains: DQN or DDPG, behind the few operations the learner loop
-//! needs. The mathematics stays in `dqn.rs` and `ddpg.rs`.
+//! The agent the learner trains: DQN, DDPG or TD3, behind the few operations the learner loop
+//! needs. The mathematics stays in `dqn.rs`, `ddpg.rs` and `td3.rs`.
 
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
@@ -8,24 +8,28 @@ use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::ddpg::Ddpg;
 use crate::dqn::{Dqn, UpdateOutput};
+use crate::td3::Td3;
 use throng_shared::config::{Algorithm, Config};
 use throng_shared::seed::Rng;
 use throng_shared::weights;
 
-/// The agent being trained.
+/// The agent being trained (boxed: the agents differ in size by their networks).
 pub enum Agent {
     /// Discrete velocities.
-    Dqn(Dqn),
+    Dqn(Box<Dqn>),
     /// Continuous velocities.
-    Ddpg(Ddpg),
+    Ddpg(Box<Ddpg>),
+    /// Continuous velocities, twin critics.
+    Td3(Box<Td3>),
 }
 
 impl Agent {
     /// A fresh agent of `config.run.algorithm` on the (autodiff) `device`.
     pub fn new(config: &Config, device: &Device, rng: &mut Rng) -> Self {
         match config.run.algorithm {
-            Algorithm::Dqn => Agent::Dqn(Dqn::new(config, device, rng)),
-            Algorithm::Ddpg => Agent::Ddpg(Ddpg::new(config, device, rng)),
+            Algorithm::Dqn => Agent::Dqn(Box::new(Dqn::new(config, device, rng))),
+            Algorithm::Ddpg => Agent::Ddpg(Box::new(Ddpg::new(config, device, rng))),
+            Algorithm::Td3 => Agent::Td3(Box::new(Td3::new(config, device, rng))),
         }
     }
 
@@ -34,6 +38,7 @@ impl Agent {
         match self {
             Agent::Dqn(a) => a.update(batch),
             Agent::Ddpg(a) => a.update(batch),
+            Agent::Td3(a) => a.update(batch),
         }
     }
 
@@ -42,20 +47,19 @@ impl Agent {
         match self {
             Agent::Dqn(a) => a.updates(),
             Agent::Ddpg(a) => a.updates(),
+            Agent::Td3(a) => a.updates(),
         }
     }
 
     /// The acting network's parameters (flat) and layout id, as published to the actors.
     pub fn acting_weights(&self) -> (Vec<f32>, u64) {
+        fn flat<M: burn::module::Module>(network: &M) -> (Vec<f32>, u64) {
+            (weights::flatten(network), weights::layout_id(network))
+        }
         match self {
-            Agent::Dqn(a) => {
-                let q = a.acting_network();
-                (weights::flatten(&q), weights::layout_id(&q))
-            }
-            Agent::Ddpg(a) => {
-                let mu = a.acting_network();
-                (weights::flatten(&mu), weights::layout_id(&mu))
-            }
+            Agent::Dqn(a) => flat(&a.acting_network()),
+            Agent::Ddpg(a) => flat(&a.acting_network()),
+            Agent::Td3(a) => flat(&a.acting_network()),
         }
     }
 
@@ -69,12 +73,13 @@ impl Agent {
         let result = match self {
             Agent::Dqn(a) => a.acting_network().save_into(&mut store),
             Agent::Ddpg(a) => a.acting_network().save_into(&mut store),
+            Agent::Td3(a) => a.acting_network().save_into(&mut store),
         };
         result.map_err(|e| format!("{e:?}"))
     }
 
     /// Mean max_a Q(s, a) over `scans`/`state` (the thesis's Fig. 4.3 diagnostic), for DQN;
-    /// the critic's Q(s, μ(s)) for DDPG.
+    /// the critic's Q(s, μ(s)) for DDPG, the first critic's for TD3.
     pub fn mean_max_q(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
         match self {
             Agent::Dqn(a) => a
@@ -84,6 +89,7 @@ impl Agent {
                 .mean()
                 .into_scalar::<f32>(),
             Agent::Ddpg(a) => a.mean_q_of_policy(scans, state),
+            Agent::Td3(a) => a.mean_q_of_policy(scans, state),
         }
     }
 
@@ -92,6 +98,7 @@ impl Agent {
         match self {
             Agent::Dqn(a) => a.save(w),
             Agent::Ddpg(a) => a.save(w),
+            Agent::Td3(a) => a.save(w),
         }
     }
 
@@ -100,6 +107,7 @@ impl Agent {
         match self {
             Agent::Dqn(a) => a.load(r, updates),
             Agent::Ddpg(a) => a.load(r, updates),
+            Agent::Td3(a) => a.load(r, updates),
         }
     }
 }

@@ -57,7 +57,7 @@ pub fn synthetic_batch(config: &Config, n: usize, seed: u64) -> Vec<SampledTrans
             }
             match config.run.algorithm {
                 Algorithm::Dqn => t.action_index = rng.below(actions) as u32,
-                Algorithm::Ddpg => {
+                Algorithm::Ddpg | Algorithm::Td3 => {
                     t.action_index = NO_ACTION_INDEX;
                     for a in &mut t.action[..dim.min(ACTION_DIM)] {
                         *a = rng.range(-1.0, 1.0) as f32;
@@ -107,7 +107,7 @@ pub fn run(config: &Config, updates: usize) -> LearnerBench {
     let spec = NetworkSpec::acting(config);
     let parameters = match config.run.algorithm {
         Algorithm::Dqn => parameter_count(&throng_shared::network::QNetwork::new(&spec, &plain)),
-        Algorithm::Ddpg => {
+        Algorithm::Ddpg | Algorithm::Td3 => {
             parameter_count(&throng_shared::network::PolicyNetwork::new(&spec, &plain))
         }
     };

@@ -43,6 +43,10 @@ pub enum CheckpointError {
     },
 }
 
+/// The checkpoint format DONE names. 2: XXH3 checksums (1 had a hand-written checksum and a
+/// DONE of the checksum alone).
+const FORMAT: u32 = 2;
+
 /// One file of the checkpoint, as the MANIFEST lists it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 struct Entry {
@@ -162,9 +166,34 @@ impl CheckpointWriter {
         let path = self.dir.join("MANIFEST");
         write_atomic(&path, &manifest).map_err(io(&path))?;
         let done = self.dir.join("DONE");
-        write_atomic(&done, format!("{:#018x}\n", checksum(&manifest)).as_bytes())
-            .map_err(io(&done))?;
+        write_atomic(
+            &done,
+            format!("format {FORMAT} {:#018x}\n", checksum(&manifest)).as_bytes(),
+        )
+        .map_err(io(&done))?;
         Ok(self.dir)
+    }
+}
+
+/// Runs one of burn's record decoders on a file's bytes. They return errors for most damage
+/// but `expect` on some (found by fuzzing: an optimiser record tensor without a parameter id),
+/// so a panic inside is caught and refused like any other damage; nothing of the record
+/// survives it.
+fn decode<T>(path: &Path, f: impl FnOnce() -> Result<T, String>) -> Result<T, CheckpointError> {
+    let refused = |message: String| CheckpointError::Record {
+        path: path.to_path_buf(),
+        message,
+    };
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(result) => result.map_err(refused),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic".to_string());
+            Err(refused(format!("burn's decoder failed: {what}")))
+        }
     }
 }
 
@@ -192,7 +221,13 @@ impl CheckpointReader {
         })?;
         let manifest =
             std::fs::read(dir.join("MANIFEST")).map_err(|_| damaged("no MANIFEST".into()))?;
-        if done.trim() != format!("{:#018x}", checksum(&manifest)) {
+        let Some(marked) = done.trim().strip_prefix(&format!("format {FORMAT} ")) else {
+            return Err(damaged(format!(
+                "written in another checkpoint format (DONE says `{}`; this build reads format {FORMAT})",
+                done.trim()
+            )));
+        };
+        if marked != format!("{:#018x}", checksum(&manifest)) {
             return Err(damaged(
                 "the MANIFEST does not match the DONE marker".into(),
             ));
@@ -246,18 +281,12 @@ impl CheckpointReader {
     /// `module` with the parameters of file `name`.
     pub fn module<M: Module>(&self, name: &str, module: M) -> Result<M, CheckpointError> {
         let path = self.dir.join(name);
-        let record =
-            burn::store::ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.bytes(name)?))
-                .map_err(|e| CheckpointError::Record {
-                    path: path.clone(),
-                    message: format!("{e:?}"),
-                })?;
-        module
-            .try_load_record(record)
-            .map_err(|e| CheckpointError::Record {
-                path,
-                message: format!("{e:?}"),
-            })
+        let bytes = Bytes::from_bytes_vec(self.bytes(name)?);
+        decode(&path, move || {
+            let record =
+                burn::store::ModuleRecord::from_bytes(bytes).map_err(|e| format!("{e:?}"))?;
+            module.try_load_record(record).map_err(|e| format!("{e:?}"))
+        })
     }
 
     /// `optimizer` with the state of file `name`.
@@ -267,12 +296,10 @@ impl CheckpointReader {
         optimizer: ModuleOptimizer,
     ) -> Result<ModuleOptimizer, CheckpointError> {
         let path = self.dir.join(name);
-        optimizer
-            .from_bytes(Bytes::from_bytes_vec(self.bytes(name)?))
-            .map_err(|e| CheckpointError::Record {
-                path,
-                message: format!("{e:?}"),
-            })
+        let bytes = Bytes::from_bytes_vec(self.bytes(name)?);
+        decode(&path, move || {
+            optimizer.from_bytes(bytes).map_err(|e| format!("{e:?}"))
+        })
     }
 
     /// The JSON document `name`.

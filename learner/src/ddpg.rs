@@ -7,11 +7,17 @@
 //! 4. an actor step along ∇_θ Q(s, μ_θ(s)), i.e. on the loss −mean Q(s, μ(s));
 //! 5. soft target updates θ' ← τθ + (1 − τ)θ' for both networks.
 //!
+//! μ's output is already the action the robot executes (`project_actions`, the projection
+//! the actors apply to μ(s) + noise before they store a transition), so the critic is trained
+//! on, and the actor climbs, only actions the robot can perform.
+//!
 //! Where this differs from the paper:
-//! 1. n-step returns and prioritized replay, as for DQN (the actors send no initial priorities:
+//! 1. n-step returns and prioritized replay (Ape-X DPG; the actors send no initial priorities:
 //!    they hold no critic, so new transitions take the replay's maximum).
-//! 2. Exploration noise (Ornstein–Uhlenbeck, θ 0.15, σ 0.2 decaying) is added on the actors.
+//! 2. Exploration noise (Gaussian or Ornstein–Uhlenbeck, `ddpg.noise`) is added on the actors.
 //! 3. No L2 weight decay on the critic; gradients clipped by their global norm instead.
+//!
+//! The critic and actor steps are shared with TD3 (`td3.rs`).
 
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
@@ -23,6 +29,83 @@ use crate::optim::{adam, clip_global_norm, soft_update};
 use throng_shared::config::{Config, DdpgConfig};
 use throng_shared::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::seed::Rng;
+
+/// A freshly initialised μ, its output layer drawn in ±`ddpg.output_init`.
+pub fn new_policy(config: &Config, device: &Device, rng: &mut Rng) -> PolicyNetwork {
+    initialize(
+        PolicyNetwork::new(&NetworkSpec::policy(config), device),
+        rng,
+    )
+    .with_small_output(rng, config.ddpg.output_init)
+}
+
+/// A freshly initialised critic, its output layer drawn in ±`ddpg.output_init`.
+pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetwork {
+    initialize(
+        CriticNetwork::new(&NetworkSpec::critic(config), device),
+        rng,
+    )
+    .with_small_output(rng, config.ddpg.output_init)
+}
+
+/// What a critic step reports.
+pub struct CriticStep {
+    /// The importance-weighted mean squared error.
+    pub loss: f32,
+    /// Mean Q(s, a) over the batch, before the step.
+    pub mean_q: f32,
+    /// |y − Q(s, a)| per transition.
+    pub td_abs: Vec<f32>,
+    /// The gradient's global norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// A critic step toward the target `y` `[B, 1]`: the importance-weighted squared error
+/// mean(w · (y − Q(s, a))²), clipped, one Adam step. Returns the new critic.
+pub fn critic_step(
+    critic: CriticNetwork,
+    optimizer: &mut ModuleOptimizer,
+    config: &DdpgConfig,
+    batch: &DeviceBatch,
+    y: Tensor<2>,
+) -> (CriticNetwork, CriticStep) {
+    let q = critic.forward(
+        batch.scans.clone(),
+        batch.state.clone(),
+        batch.action.clone(),
+    );
+    let td = y - q.clone();
+    let loss = (td.clone().square() * batch.weight.clone()).mean();
+    let mut grads = GradientsParams::from_grads(loss.backward(), &critic);
+    let grad_norm = clip_global_norm(&critic, &mut grads, config.grad_clip_norm);
+    let critic = optimizer.step(config.critic_learning_rate, critic, grads);
+    let step = CriticStep {
+        loss: loss.into_scalar::<f32>(),
+        mean_q: q.mean().into_scalar::<f32>(),
+        td_abs: td.abs().into_data().iter::<f32>().collect(),
+        grad_norm: grad_norm as f32,
+    };
+    (critic, step)
+}
+
+/// An actor step: ascend Q(s, μ(s)), the loss −mean Q(s, μ(s)). The critic is a plain copy:
+/// the gradient reaches the action through its weights without computing its own gradients.
+pub fn actor_step(
+    actor: PolicyNetwork,
+    optimizer: &mut ModuleOptimizer,
+    config: &DdpgConfig,
+    critic: &CriticNetwork,
+    batch: &DeviceBatch,
+) -> PolicyNetwork {
+    let action = actor.forward(batch.scans.clone(), batch.state.clone());
+    let loss = -critic
+        .valid()
+        .forward(batch.scans.clone(), batch.state.clone(), action)
+        .mean();
+    let mut grads = GradientsParams::from_grads(loss.backward(), &actor);
+    clip_global_norm(&actor, &mut grads, config.grad_clip_norm);
+    optimizer.step(config.actor_learning_rate, actor, grads)
+}
 
 /// The DDPG agent.
 pub struct Ddpg {
@@ -39,14 +122,8 @@ pub struct Ddpg {
 impl Ddpg {
     /// A fresh agent on `device` (autodiff), targets equal to the networks.
     pub fn new(config: &Config, device: &Device, rng: &mut Rng) -> Self {
-        let actor = initialize(
-            PolicyNetwork::new(&NetworkSpec::policy(config), device),
-            rng,
-        );
-        let critic = initialize(
-            CriticNetwork::new(&NetworkSpec::critic(config), device),
-            rng,
-        );
+        let actor = new_policy(config, device, rng);
+        let critic = new_critic(config, device, rng);
         Self {
             config: config.ddpg.clone(),
             actor_target: actor.valid(),
@@ -78,43 +155,29 @@ impl Ddpg {
         );
         let y = batch.reward.clone() + batch.discount.clone() * next_q;
 
-        // 3. Critic: importance-weighted squared error of y − Q(s, a).
-        let q = self.critic.forward(
-            batch.scans.clone(),
-            batch.state.clone(),
-            batch.action.clone(),
-        );
-        let td = y - q.clone();
-        let critic_loss = (td.clone().square() * batch.weight.clone()).mean();
-        let mut grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
-        let grad_norm = clip_global_norm(&self.critic, &mut grads, c.grad_clip_norm);
-        self.critic =
-            self.critic_optimizer
-                .step(c.critic_learning_rate, self.critic.clone(), grads);
+        // 3. Critic step.
+        let (critic, step) =
+            critic_step(self.critic.clone(), &mut self.critic_optimizer, c, batch, y);
+        self.critic = critic;
 
-        // 4. Actor: ascend Q(s, μ(s)). The critic is a plain copy here: the gradient reaches
-        //    the action through its weights without computing the critic's own gradients.
-        let action = self.actor.forward(batch.scans.clone(), batch.state.clone());
-        let actor_loss = -self
-            .critic
-            .valid()
-            .forward(batch.scans.clone(), batch.state.clone(), action)
-            .mean();
-        let mut grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
-        clip_global_norm(&self.actor, &mut grads, c.grad_clip_norm);
-        self.actor = self
-            .actor_optimizer
-            .step(c.actor_learning_rate, self.actor.clone(), grads);
+        // 4. Actor step.
+        self.actor = actor_step(
+            self.actor.clone(),
+            &mut self.actor_optimizer,
+            c,
+            &self.critic,
+            batch,
+        );
 
         // 5. Soft target updates.
         self.actor_target = soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau);
         self.critic_target = soft_update(self.critic_target.clone(), &self.critic.valid(), c.tau);
         self.updates += 1;
         UpdateOutput {
-            loss: critic_loss.into_scalar::<f32>(),
-            mean_q: q.mean().into_scalar::<f32>(),
-            td_abs: td.abs().into_data().iter::<f32>().collect(),
-            grad_norm: grad_norm as f32,
+            loss: step.loss,
+            mean_q: step.mean_q,
+            td_abs: step.td_abs,
+            grad_norm: step.grad_norm,
         }
     }
 
@@ -125,12 +188,7 @@ impl Ddpg {
 
     /// Mean Q(s, μ(s)) over the given states.
     pub fn mean_q_of_policy(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
-        let action = self.actor.valid().forward(scans.clone(), state.clone());
-        self.critic
-            .valid()
-            .forward(scans, state, action)
-            .mean()
-            .into_scalar::<f32>()
+        mean_q_of_policy(&self.actor, &self.critic, scans, state)
     }
 
     /// Writes the agent's parts into a checkpoint.
@@ -153,5 +211,173 @@ impl Ddpg {
         self.critic_optimizer = r.optimizer("critic_adam.bpk", adam())?;
         self.updates = updates;
         Ok(())
+    }
+}
+
+/// Mean Q(s, μ(s)) of `critic` over the given states (the Q diagnostic of DDPG and TD3).
+pub fn mean_q_of_policy(
+    actor: &PolicyNetwork,
+    critic: &CriticNetwork,
+    scans: Tensor<3>,
+    state: Tensor<2>,
+) -> f32 {
+    let action = actor.valid().forward(scans.clone(), state.clone());
+    critic
+        .valid()
+        .forward(scans, state, action)
+        .mean()
+        .into_scalar::<f32>()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::batch::HostBatch;
+    use crate::optim::training_device;
+    use throng_shared::config::Backend;
+    use throng_shared::weights::flatten;
+    use throng_shared::wire::{NO_ACTION_INDEX, SampledTransition, Transition};
+
+    /// A tiny continuous-action configuration (90 beams, 4/6 channels, 16 hidden).
+    pub(crate) fn tiny_config(algorithm: &str) -> Config {
+        Config::from_toml(
+            &format!(
+                "[run]\nalgorithm = \"{algorithm}\"\n[laser]\nfov_deg = 90.0\n[network]\nconv_channels = [4, 6]\nconv_kernels = [5, 3]\nconv_strides = [2, 2]\nhidden = [16]\n"
+            ),
+            "test",
+        )
+        .unwrap()
+    }
+
+    /// A batch of `n` seeded transitions with importance weight `weight`.
+    pub(crate) fn tiny_batch(config: &Config, n: usize, weight: f32, seed: u64) -> DeviceBatch {
+        let mut rng = Rng::new(seed);
+        let beams = config.laser.beams();
+        let items: Vec<SampledTransition> = (0..n)
+            .map(|i| {
+                let mut t = Transition::ZERO;
+                for obs in [&mut t.obs, &mut t.next_obs] {
+                    for frame in &mut obs.scans {
+                        for r in &mut frame[..beams] {
+                            *r = rng.below(10_001) as u16;
+                        }
+                    }
+                    for s in &mut obs.state {
+                        *s = rng.range(-1.0, 1.0) as f32;
+                    }
+                }
+                t.action_index = NO_ACTION_INDEX;
+                t.action[0] = rng.range(-0.7, 0.7) as f32;
+                t.action[1] = rng.range(-0.7, 0.7) as f32;
+                t.reward = rng.range(-1.0, 1.0) as f32;
+                t.discount = 0.97;
+                SampledTransition {
+                    key: i as u64,
+                    weight,
+                    reserved: 0,
+                    transition: t,
+                }
+            })
+            .collect();
+        let mut host = HostBatch::new(config);
+        host.fill(&items);
+        host.to_device(&training_device(Backend::Flex))
+    }
+
+    #[test]
+    fn the_output_layers_start_small() {
+        let config = tiny_config("ddpg");
+        let device = training_device(Backend::Flex);
+        let mut rng = Rng::new(1);
+        let actor = new_policy(&config, &device, &mut rng);
+        let batch = tiny_batch(&config, 8, 1.0, 2);
+        let action: Vec<f32> = actor
+            .forward(batch.scans.clone(), batch.state.clone())
+            .into_data()
+            .iter::<f32>()
+            .collect();
+        // Output weights within ±3e-3 over 16 hidden ReLU units of O(1): |a| well below 0.1.
+        assert!(action.iter().all(|a| a.abs() < 0.1), "{action:?}");
+        let critic = new_critic(&config, &device, &mut rng);
+        let q: Vec<f32> = critic
+            .forward(batch.scans, batch.state, batch.action)
+            .into_data()
+            .iter::<f32>()
+            .collect();
+        assert!(q.iter().all(|q| q.abs() < 0.1), "{q:?}");
+    }
+
+    #[test]
+    fn an_update_fits_the_critic_and_raises_the_policys_q() {
+        let config = tiny_config("ddpg");
+        let device = training_device(Backend::Flex);
+        let mut agent = Ddpg::new(&config, &device, &mut Rng::new(3));
+        let batch = tiny_batch(&config, 32, 1.0, 4);
+        let first = agent.update(&batch);
+        let q_before = agent.mean_q_of_policy(batch.scans.clone(), batch.state.clone());
+        let mut last = first.clone();
+        for _ in 0..60 {
+            last = agent.update(&batch);
+        }
+        assert!(last.loss < first.loss, "{} → {}", first.loss, last.loss);
+        let q_after = agent.mean_q_of_policy(batch.scans.clone(), batch.state.clone());
+        // The actor climbs the critic (the critic moves too, but toward the same rewards).
+        assert!(q_after > q_before - 1e-3, "{q_before} → {q_after}");
+        assert_eq!(agent.updates(), 61);
+    }
+
+    #[test]
+    fn zero_importance_weights_leave_the_critic_unchanged() {
+        let config = tiny_config("ddpg");
+        let device = training_device(Backend::Flex);
+        let mut rng = Rng::new(5);
+        let critic = new_critic(&config, &device, &mut rng);
+        let before = flatten(&critic.valid());
+        let batch = tiny_batch(&config, 16, 0.0, 6);
+        let y = batch.reward.clone();
+        let (critic, step) = critic_step(critic, &mut adam(), &config.ddpg, &batch, y);
+        assert_eq!(step.loss, 0.0);
+        assert_eq!(flatten(&critic.valid()), before);
+        // and weight 1 moves it.
+        let batch = tiny_batch(&config, 16, 1.0, 6);
+        let (critic, _) = critic_step(
+            critic,
+            &mut adam(),
+            &config.ddpg,
+            &batch,
+            batch.reward.clone(),
+        );
+        assert_ne!(flatten(&critic.valid()), before);
+    }
+
+    #[test]
+    fn the_loss_weighs_each_squared_error_by_its_importance_weight() {
+        let config = tiny_config("ddpg");
+        let device = training_device(Backend::Flex);
+        let critic = new_critic(&config, &device, &mut Rng::new(7));
+        let batch = tiny_batch(&config, 4, 0.5, 8);
+        let q: Vec<f32> = critic
+            .forward(
+                batch.scans.clone(),
+                batch.state.clone(),
+                batch.action.clone(),
+            )
+            .into_data()
+            .iter::<f32>()
+            .collect();
+        let y = [1.0f32, -2.0, 0.5, 3.0];
+        let expected: f32 = q
+            .iter()
+            .zip(&y)
+            .map(|(q, y)| 0.5 * (y - q) * (y - q))
+            .sum::<f32>()
+            / 4.0;
+        let y = Tensor::<2>::from_data(TensorData::new(y.to_vec(), [4, 1]), &device);
+        let (_, step) = critic_step(critic, &mut adam(), &config.ddpg, &batch, y);
+        assert!(
+            (step.loss - expected).abs() < 1e-5,
+            "{} vs {expected}",
+            step.loss
+        );
     }
 }

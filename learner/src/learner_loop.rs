@@ -185,6 +185,16 @@ impl Learner {
         Ok(())
     }
 
+    /// Publishes the status line's learner figures (best effort: the status is advisory).
+    fn send_status(&self, publisher: &Publisher<Ipc, LearnerStatus, ()>, record: &Value) {
+        let _ = publisher.send_copy(LearnerStatus {
+            updates: self.state.updates,
+            weights_version: self.state.weights_version,
+            loss: record["losses/loss"].as_f64().unwrap_or(0.0) as f32,
+            data_wait: record["wall"]["data_wait"].as_f64().unwrap_or(0.0) as f32,
+        });
+    }
+
     fn send_priorities(
         &mut self,
         publisher: &Publisher<Ipc, [PriorityUpdate], ()>,
@@ -277,6 +287,9 @@ impl Learner {
         let max_updates = self.config.learner.max_updates;
 
         let mut last_connect = Instant::now();
+        let checkpoint_every = (self.config.learner.checkpoint_seconds > 0.0)
+            .then(|| Duration::from_secs_f64(self.config.learner.checkpoint_seconds));
+        let mut last_checkpoint = Instant::now();
         'run: loop {
             if node.wait(Duration::ZERO).is_err()
                 || (max_updates > 0 && self.state.updates >= max_updates)
@@ -357,6 +370,8 @@ impl Learner {
                 );
                 metrics.write(&record)?;
                 metrics.flush()?;
+                plots.add_learner(&record);
+                self.send_status(&status_pub, &record);
                 if lockstep.rounds > 0 && round >= lockstep.rounds {
                     break;
                 }
@@ -386,12 +401,16 @@ impl Learner {
                 {
                     self.publish_weights(&weights_pub)?;
                 }
-                if self
-                    .state
-                    .updates
-                    .is_multiple_of(self.config.learner.checkpoint_interval)
+                let by_time =
+                    checkpoint_every.is_some_and(|every| last_checkpoint.elapsed() >= every);
+                if by_time
+                    || self
+                        .state
+                        .updates
+                        .is_multiple_of(self.config.learner.checkpoint_interval)
                 {
                     self.checkpoint()?;
+                    last_checkpoint = Instant::now();
                 }
             }
             if last_plot.elapsed() >= plot_every {
@@ -409,12 +428,7 @@ impl Learner {
                 metrics.write(&record)?;
                 metrics.flush()?;
                 plots.add_learner(&record);
-                let _ = status_pub.send_copy(LearnerStatus {
-                    updates: self.state.updates,
-                    weights_version: self.state.weights_version,
-                    loss: record["losses/loss"].as_f64().unwrap_or(0.0) as f32,
-                    data_wait: record["wall"]["data_wait"].as_f64().unwrap_or(0.0) as f32,
-                });
+                self.send_status(&status_pub, &record);
             }
         }
 

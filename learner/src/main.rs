@@ -46,6 +46,19 @@ enum Command {
         /// The run directory (runs/<run-id>).
         run_dir: PathBuf,
     },
+    /// Draw the greedy success of several runs (seeds) against env steps and wall-clock minutes:
+    /// each run a thin line, their mean bold.
+    Compare {
+        /// The figure's title (e.g. the algorithm).
+        #[arg(long, default_value = "runs")]
+        title: String,
+        /// FILE.png to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Run directories (runs/<run-id>).
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+    },
     /// Time one update of the configured network (DQN and DDPG) on a synthetic batch.
     Bench {
         /// Configuration (TOML) laid over the defaults.
@@ -57,8 +70,8 @@ enum Command {
         /// Updates to time per algorithm.
         #[arg(long, default_value_t = 50)]
         updates: usize,
-        /// dqn, ddpg or both.
-        #[arg(long, default_value = "both")]
+        /// dqn, ddpg, td3 or all.
+        #[arg(long, default_value = "all")]
         algorithm: String,
         /// Print JSON.
         #[arg(long)]
@@ -97,6 +110,11 @@ fn run(cli: Cli) -> Result<()> {
             result?;
             Ok(())
         }
+        Command::Compare { title, out, runs } => {
+            throng_learner::plots::compare(&title, &runs, &out).map_err(anyhow::Error::msg)?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
         Command::Plot { run_dir } => {
             let metrics = run_dir.join("metrics.jsonl");
             let plots = Plots::from_metrics(run_dir.join("plots"), &metrics)
@@ -124,8 +142,9 @@ fn run(cli: Cli) -> Result<()> {
             let algorithms = match algorithm.as_str() {
                 "dqn" => vec![Algorithm::Dqn],
                 "ddpg" => vec![Algorithm::Ddpg],
-                "both" => vec![Algorithm::Dqn, Algorithm::Ddpg],
-                other => anyhow::bail!("--algorithm must be dqn, ddpg or both, not `{other}`"),
+                "td3" => vec![Algorithm::Td3],
+                "all" => vec![Algorithm::Dqn, Algorithm::Ddpg, Algorithm::Td3],
+                other => anyhow::bail!("--algorithm must be dqn, ddpg, td3 or all, not `{other}`"),
             };
             for a in algorithms {
                 let mut c = config.clone();

@@ -210,3 +210,111 @@ fn panel<DB: DrawingBackend>(
         .map_err(|e| format!("{e:?}"))?;
     Ok(())
 }
+
+/// One run's greedy evaluations for [`compare`]: (env steps, wall minutes, success) at each
+/// evaluation, the first two read off the learner record nearest before it.
+fn greedy_curve(metrics: &Path) -> std::io::Result<Vec<(f64, f64, f64)>> {
+    let mut last = (0.0, 0.0);
+    let mut curve = Vec::new();
+    for line in std::fs::read_to_string(metrics)?.lines() {
+        let Ok(record) = serde_json::from_str::<Value>(line) else {
+            continue;
+        };
+        match record["kind"].as_str() {
+            Some("learner") => {
+                last = (
+                    record["env_steps"].as_f64().unwrap_or(last.0),
+                    record["wall"]["time_s"]
+                        .as_f64()
+                        .map_or(last.1, |s| s / 60.0),
+                );
+            }
+            Some("eval") => {
+                if let Some(success) = record["eval/success_rate"].as_f64() {
+                    curve.push((last.0, last.1, success));
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(curve)
+}
+
+/// Draws the greedy success of several runs (seeds) against env steps and against wall-clock
+/// minutes into `out`: each run a thin line, their mean at each evaluation a bold one.
+pub fn compare(title: &str, runs: &[PathBuf], out: &Path) -> Result<(), String> {
+    throng_shared::plot::register_font();
+    let curves: Vec<Vec<(f64, f64, f64)>> = runs
+        .iter()
+        .map(|r| {
+            greedy_curve(&r.join("metrics.jsonl")).map_err(|e| format!("{}: {e}", r.display()))
+        })
+        .collect::<Result<_, _>>()?;
+    let shortest = curves.iter().map(Vec::len).min().unwrap_or(0);
+    let mean = |i: usize, f: &dyn Fn(&(f64, f64, f64)) -> f64| {
+        curves.iter().map(|c| f(&c[i])).sum::<f64>() / curves.len() as f64
+    };
+    let root = BitMapBackend::new(out, (1200, 450)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((1, 2));
+    let colors = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+    ];
+    for (p, (x_desc, x_of)) in [
+        (
+            "env steps",
+            &(|c: &(f64, f64, f64)| c.0) as &dyn Fn(&(f64, f64, f64)) -> f64,
+        ),
+        ("wall-clock minutes", &|c: &(f64, f64, f64)| c.1),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let x_max = curves.iter().flatten().map(x_of).fold(1.0, f64::max);
+        let mut chart = ChartBuilder::on(&panels[p])
+            .caption(format!("{title}: greedy success"), ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..x_max, 0.0..1.0)
+            .map_err(|e| format!("{e:?}"))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .draw()
+            .map_err(|e| format!("{e:?}"))?;
+        for (i, (run, curve)) in runs.iter().zip(&curves).enumerate() {
+            let color = colors[i % colors.len()];
+            let name = run
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+            chart
+                .draw_series(LineSeries::new(
+                    curve.iter().map(|c| (x_of(c), c.2)),
+                    color.stroke_width(1),
+                ))
+                .map_err(|e| format!("{e:?}"))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+        }
+        chart
+            .draw_series(LineSeries::new(
+                (0..shortest).map(|i| (mean(i, x_of), mean(i, &|c| c.2))),
+                BLACK.stroke_width(3),
+            ))
+            .map_err(|e| format!("{e:?}"))?
+            .label("mean")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(3)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| format!("{e:?}"))?;
+    }
+    root.present().map_err(|e| e.to_string())
+}

@@ -23,6 +23,7 @@ fn acting(learner: &Learner) -> Vec<f32> {
     match learner.agent() {
         throng_learner::Agent::Dqn(d) => flatten(&d.acting_network()),
         throng_learner::Agent::Ddpg(d) => flatten(&d.acting_network()),
+        throng_learner::Agent::Td3(d) => flatten(&d.acting_network()),
     }
 }
 
@@ -34,7 +35,7 @@ fn run_dir(tag: &str) -> RunDir {
 
 #[test]
 fn save_then_resume_gives_the_same_counters_and_the_same_next_update() {
-    for algorithm in ["dqn", "ddpg"] {
+    for algorithm in ["dqn", "ddpg", "td3"] {
         let config = config(algorithm);
         let dir = run_dir(algorithm);
         let mut host = HostBatch::new(&config);

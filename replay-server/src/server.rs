@@ -77,7 +77,14 @@ impl ReplayServer {
             beams,
             derive(config.run.seed, Stream::Sampler, &[]),
         );
-        let limiter = RateLimiter::new(&config.replay, TRANSITIONS_PER_BATCH, config.batch_size())?;
+        // Lockstep fixes the samples-per-insert ratio itself (U updates of B per S env steps of
+        // each actor), and the actors wait for each round's weights: a limiter holding their
+        // batches back as well would deadlock the round, so it is off there.
+        let mut limits = config.replay.clone();
+        if config.lockstep.enabled {
+            limits.samples_per_insert = 0.0;
+        }
+        let limiter = RateLimiter::new(&limits, TRANSITIONS_PER_BATCH, config.batch_size())?;
         let mut server = Self {
             validator: Validator::new(config),
             table,
@@ -197,8 +204,9 @@ impl ReplayServer {
         if batch.sent_before > stream.accounted {
             self.stats.lost += batch.sent_before - stream.accounted;
         }
-        stream.next_sequence = batch.sequence + 1;
-        stream.accounted = batch.sent_before + len;
+        // Wire values: saturating, so a hostile or damaged batch cannot overflow the counters.
+        stream.next_sequence = batch.sequence.saturating_add(1);
+        stream.accounted = batch.sent_before.saturating_add(len);
 
         if self.config.lockstep.enabled {
             self.pending
@@ -289,8 +297,7 @@ impl ReplayServer {
             SampleStatus::NotReady
         } else if self.table.len() < self.config.replay.min_size.max(n) {
             SampleStatus::NotEnoughData
-        } else if !self.config.lockstep.enabled && !self.limiter.can_sample(n) {
-            // (Lockstep fixes the ratio itself: U samples of B per S env steps of each actor.)
+        } else if !self.limiter.can_sample(n) {
             SampleStatus::RateLimited
         } else {
             SampleStatus::Ok

@@ -1,11 +1,15 @@
 //! Replay snapshots: the table and the server's counters on disk, so a restarted replay server
 //! continues where it stopped.
 //!
-//! `replay/snapshot.bin` is a 32-byte header (magic, format version, payload length,
-//! checksum) and a bincode 2 payload; it is written to a temporary file, fsynced and renamed,
-//! and only then is `replay/DONE` written (holding the same checksum). A snapshot without a
-//! matching DONE, a truncated one, and one whose checksum fails are refused with a message and
-//! never decoded: the checksum is verified over the whole file before a byte is decoded.
+//! `replay/snapshot-<generation>.bin` is a 32-byte header (magic, format version, payload
+//! length, checksum) and a bincode 2 payload. `replay/DONE` points at the complete one: it names
+//! the file and its checksum. A new snapshot is written to a temporary file, fsynced and renamed
+//! to the next generation's name; only then is DONE replaced (atomically, by rename) to point at
+//! it, and the previous generation removed. A crash at any moment therefore leaves DONE pointing
+//! at a complete snapshot (the previous one until the switch); a stale temporary is removed at
+//! the next start. A snapshot DONE does not point at, a truncated one, and one whose checksum
+//! fails are refused with a message and never decoded: the checksum is verified over the whole
+//! file before a byte is decoded.
 //!
 //! The table is frozen in memory (a cheap copy-on-write clone, see `blocks`) and written by a
 //! background thread, so ingest goes on while the file is written. bincode lives in this module
@@ -25,10 +29,58 @@ use throng_shared::config::{Config, TableKind};
 use throng_shared::wire::ReplayStats;
 
 const MAGIC: &[u8; 8] = b"THRNGRPL";
-const FORMAT: u32 = 1;
+/// 2: seven reject reasons in the stats (1 had six).
+const FORMAT: u32 = 2;
 const HEADER: usize = 32;
-const DATA: &str = "snapshot.bin";
 const DONE: &str = "DONE";
+const TEMPORARY: &str = ".snapshot.tmp";
+
+/// The file name of snapshot generation `generation`.
+fn data_name(generation: u64) -> String {
+    format!("snapshot-{generation:06}.bin")
+}
+
+/// What DONE says: the complete snapshot's file name, its generation and checksum.
+struct Pointer {
+    file: String,
+    generation: u64,
+    checksum: u64,
+}
+
+/// Reads DONE; `None` when it is missing or does not name a snapshot of ours.
+fn read_pointer(dir: &Path) -> Option<Pointer> {
+    let text = std::fs::read_to_string(dir.join(DONE)).ok()?;
+    let (file, checksum) = text.trim().split_once(' ')?;
+    let generation = file
+        .strip_prefix("snapshot-")?
+        .strip_suffix(".bin")?
+        .parse()
+        .ok()?;
+    let checksum = u64::from_str_radix(checksum.strip_prefix("0x")?, 16).ok()?;
+    Some(Pointer {
+        file: file.to_string(),
+        generation,
+        checksum,
+    })
+}
+
+/// Snapshot files in `dir` (any generation, referenced or not).
+fn snapshot_files(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut files: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("snapshot") && n.ends_with(".bin"))
+        })
+        .collect();
+    files.sort();
+    files
+}
 
 /// Why a snapshot could not be written or was refused.
 #[derive(Debug, thiserror::Error)]
@@ -67,8 +119,8 @@ pub enum SnapshotError {
         /// The payload's.
         got: u64,
     },
-    /// The DONE marker is missing or names another snapshot.
-    #[error("{}: incomplete: no DONE marker for it (the writer stopped before finishing)", path.display())]
+    /// DONE is missing or points at another snapshot.
+    #[error("{}: incomplete: no DONE marker points at it (the writer stopped before finishing)", path.display())]
     Incomplete {
         /// The file.
         path: PathBuf,
@@ -82,6 +134,15 @@ pub enum SnapshotError {
         what: String,
         /// What the configuration has.
         wanted: String,
+    },
+    /// It decodes, but what it holds contradicts itself (an index out of range, a count over
+    /// the capacity).
+    #[error("{}: inconsistent: {what}", path.display())]
+    Inconsistent {
+        /// The file.
+        path: PathBuf,
+        /// The contradiction.
+        what: String,
     },
     /// bincode could not encode or decode it.
     #[error("{}: {message}", path.display())]
@@ -196,14 +257,12 @@ impl<W: Write> Write for Hashing<W> {
     }
 }
 
-/// Writes `state` into `dir` (see the module docs). Returns the snapshot's size in bytes.
+/// Writes `state` into `dir` as the next generation and points DONE at it (see the module
+/// docs). Returns the snapshot's size in bytes.
 pub fn save(dir: &Path, state: &SnapshotState) -> Result<u64, SnapshotError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let done = dir.join(DONE);
-    if done.exists() {
-        std::fs::remove_file(&done).map_err(io(&done))?;
-    }
-    let tmp = dir.join(format!(".{DATA}.tmp"));
+    let generation = read_pointer(dir).map_or(1, |p| p.generation + 1);
+    let tmp = dir.join(TEMPORARY);
     let file = File::create(&tmp).map_err(io(&tmp))?;
     let mut out = Hashing {
         inner: BufWriter::with_capacity(1 << 20, file),
@@ -231,22 +290,42 @@ pub fn save(dir: &Path, state: &SnapshotState) -> Result<u64, SnapshotError> {
     file.write_all(&header).map_err(io(&tmp))?;
     file.sync_all().map_err(io(&tmp))?;
     drop(file);
-    let data = dir.join(DATA);
+    let name = data_name(generation);
+    let data = dir.join(&name);
     std::fs::rename(&tmp, &data).map_err(io(&data))?;
-    throng_shared::run::write_atomic(&done, format!("{sum:#018x}\n").as_bytes())
+    // The switch: from here on DONE points at the new generation.
+    let done = dir.join(DONE);
+    throng_shared::run::write_atomic(&done, format!("{name} {sum:#018x}\n").as_bytes())
         .map_err(io(&done))?;
+    for old in snapshot_files(dir) {
+        if old != data {
+            std::fs::remove_file(&old).map_err(io(&old))?;
+        }
+    }
     Ok(len + HEADER as u64)
 }
 
-/// Reads the snapshot in `dir`, if there is one, for a server of `config`.
+/// Reads the snapshot DONE points at in `dir`, if there is one, for a server of `config`. A
+/// temporary file a killed writer left is removed first.
 pub fn load(dir: &Path, config: &Config) -> Result<Option<Restored>, SnapshotError> {
-    let data = dir.join(DATA);
-    if !data.exists() {
-        return Ok(None);
+    let tmp = dir.join(TEMPORARY);
+    if tmp.exists() {
+        tracing::info!(
+            "removing {}, left by a snapshot writer that stopped",
+            tmp.display()
+        );
+        std::fs::remove_file(&tmp).map_err(io(&tmp))?;
     }
+    let Some(pointer) = read_pointer(dir) else {
+        // No complete snapshot; a file without one was never finished.
+        return match snapshot_files(dir).into_iter().next() {
+            Some(path) => Err(SnapshotError::Incomplete { path }),
+            None => Ok(None),
+        };
+    };
+    let data = dir.join(&pointer.file);
     let (len, sum) = verify(&data)?;
-    let done = std::fs::read_to_string(dir.join(DONE)).unwrap_or_default();
-    if done.trim() != format!("{sum:#018x}") {
+    if sum != pointer.checksum {
         return Err(SnapshotError::Incomplete { path: data });
     }
     let file = File::open(&data).map_err(io(&data))?;
@@ -271,8 +350,15 @@ pub fn load(dir: &Path, config: &Config) -> Result<Option<Restored>, SnapshotErr
         });
     }
     let beams = config.laser.beams();
+    let table =
+        Table::thaw(&config.replay, beams, state.table.into_frozen(beams)).map_err(|what| {
+            SnapshotError::Inconsistent {
+                path: data.clone(),
+                what,
+            }
+        })?;
     Ok(Some(Restored {
-        table: Table::thaw(&config.replay, beams, state.table.into_frozen(beams)),
+        table,
         stats: state.stats,
         streams: state.streams.into_iter().collect(),
         priority_messages: state.priority_messages,
@@ -466,7 +552,7 @@ mod tests {
         let (config, dir) = setup(2_000);
         let table = filled(&config, 2_500);
         save_table(&config, &dir, &table);
-        let data = dir.join(DATA);
+        let data = dir.join(data_name(1));
         let original = std::fs::read(&data).unwrap();
 
         std::fs::write(&data, &original[..original.len() - 100]).unwrap();
@@ -486,6 +572,38 @@ mod tests {
         let err = load(&dir, &config).err().expect("refused");
         assert!(matches!(err, SnapshotError::Incomplete { .. }), "{err}");
 
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_writer_stopped_mid_write_leaves_the_previous_snapshot_loadable() {
+        let (config, dir) = setup(1_000);
+        let first = filled(&config, 600);
+        save_table(&config, &dir, &first);
+        let second = filled(&config, 900);
+        save_table(&config, &dir, &second);
+        // Generation 2 replaced generation 1, which is gone.
+        assert_eq!(snapshot_files(&dir), vec![dir.join(data_name(2))]);
+        // A third write killed halfway: a partial temporary, DONE still on generation 2.
+        let complete = std::fs::read(dir.join(data_name(2))).unwrap();
+        std::fs::write(dir.join(TEMPORARY), &complete[..complete.len() / 2]).unwrap();
+        let restored = load(&dir, &config).unwrap().expect("the previous snapshot");
+        assert_eq!(restored.table.len(), second.len());
+        assert!(
+            !dir.join(TEMPORARY).exists(),
+            "the stale temporary is cleared"
+        );
+        // Killed after the rename, before DONE moved: generation 3 exists, DONE names 2.
+        std::fs::write(dir.join(data_name(3)), b"THRNGRPL and then nothing").unwrap();
+        let restored = load(&dir, &config).unwrap().expect("the previous snapshot");
+        assert_eq!(restored.table.len(), second.len());
+        // The next complete write cleans up every other generation.
+        save_table(&config, &dir, &first);
+        assert_eq!(snapshot_files(&dir), vec![dir.join(data_name(3))]);
+        assert_eq!(
+            load(&dir, &config).unwrap().unwrap().table.len(),
+            first.len()
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 

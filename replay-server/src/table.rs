@@ -20,7 +20,9 @@ use crate::blocks::BlockVec;
 use crate::sum_tree::{SumTree, prefetch};
 use throng_shared::config::{ReplayConfig, TableKind};
 use throng_shared::seed::Rng;
-use throng_shared::wire::{ACTION_DIM, FRAMES, MAX_BEAMS, PriorityUpdate, STATE_DIM, Transition};
+use throng_shared::wire::{
+    ACTION_DIM, FRAMES, MAX_BEAMS, MAX_PRIORITY, PriorityUpdate, STATE_DIM, Transition,
+};
 
 /// Slots per storage block (a snapshot copies at most a block per write).
 const SLOTS_PER_BLOCK: usize = 1024;
@@ -468,7 +470,8 @@ impl Table {
                 self.counters.stale_updates += 1;
                 continue;
             }
-            let raw = f64::from(u.priority.abs()) + self.epsilon;
+            // Bounded: one runaway |δ| must not become every new transition's priority.
+            let raw = f64::from(u.priority.abs().min(MAX_PRIORITY)) + self.epsilon;
             self.max_priority = self.max_priority.max(raw);
             let p = raw.powf(self.alpha);
             self.slots.get_mut(slot).priority = p;
@@ -523,8 +526,9 @@ impl Table {
 
     /// Rebuilds a table from a frozen copy (the derived parts: reference counts, free list,
     /// recent scans and sum tree, are recomputed).
-    pub fn thaw(config: &ReplayConfig, beams: usize, frozen: Frozen) -> Self {
+    pub fn thaw(config: &ReplayConfig, beams: usize, frozen: Frozen) -> Result<Self, String> {
         let mut table = Self::new(config, beams, 0);
+        Self::check_frozen(&frozen, config.capacity, beams)?;
         let entries = frozen.scan_ids.len();
         let mut refs = vec![0u32; entries];
         for slot in frozen.slots.iter() {
@@ -563,7 +567,49 @@ impl Table {
             }
         }
         table.scans.recent = recent;
-        table
+        Ok(table)
+    }
+
+    /// Whether a frozen table read from a file is one this table could have frozen: every
+    /// index inside what it indexes, every count within the capacity, every priority a
+    /// priority. A file can pass its checksum and still fail these (a writer's bug, another
+    /// build); thawing it would panic or corrupt sampling.
+    fn check_frozen(frozen: &Frozen, capacity: usize, beams: usize) -> Result<(), String> {
+        // `scans` counts whole scans of `beams` ranges.
+        let len = frozen.slots.len();
+        let entries = frozen.scan_ids.len();
+        if len > capacity {
+            return Err(format!("{len} slots for a capacity of {capacity}"));
+        }
+        let cursor_ok = if len < capacity {
+            frozen.cursor == len
+        } else {
+            frozen.cursor < capacity
+        };
+        if !cursor_ok {
+            return Err(format!(
+                "write cursor {} does not fit {len} slots of {capacity}",
+                frozen.cursor
+            ));
+        }
+        if frozen.scans.len() != entries {
+            return Err(format!(
+                "{} stored scans of {beams} beams for {entries} scan ids",
+                frozen.scans.len()
+            ));
+        }
+        if !(frozen.max_priority.is_finite() && frozen.max_priority >= 0.0) {
+            return Err(format!("maximum priority {}", frozen.max_priority));
+        }
+        for (i, slot) in frozen.slots.iter().enumerate() {
+            if let Some(&e) = slot.scans.iter().find(|&&e| e as usize >= entries) {
+                return Err(format!("slot {i} refers to scan {e} of {entries}"));
+            }
+            if !(slot.priority.is_finite() && slot.priority >= 0.0) {
+                return Err(format!("slot {i} has priority {}", slot.priority));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -806,6 +852,35 @@ mod tests {
     }
 
     #[test]
+    fn an_inconsistent_frozen_table_is_refused_not_thawed() {
+        let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
+        let mut t = Table::new(&config.replay, 360, 9);
+        let mut stream = Stream::new(9, 360);
+        for _ in 0..100 {
+            t.insert(&stream.next_transition());
+        }
+        let refuse = |edit: &dyn Fn(&mut Frozen), what: &str| {
+            let mut frozen = t.freeze();
+            edit(&mut frozen);
+            let err = Table::thaw(&config.replay, 360, frozen).err();
+            assert!(err.as_deref().is_some_and(|e| e.contains(what)), "{err:?}");
+        };
+        refuse(&|f| f.cursor = 7, "write cursor");
+        refuse(&|f| f.max_priority = f64::NAN, "maximum priority");
+        refuse(
+            &|f| f.slots.get_mut(5).scans[2] = u32::MAX,
+            "slot 5 refers to scan",
+        );
+        refuse(
+            &|f| f.slots.get_mut(9).priority = -1.0,
+            "slot 9 has priority",
+        );
+        let small = Config::from_toml("[replay]\ncapacity = 80\nmin_size = 64\n", "t").unwrap();
+        assert!(Table::thaw(&small.replay, 360, t.freeze()).is_err());
+        assert!(Table::thaw(&config.replay, 360, t.freeze()).is_ok());
+    }
+
+    #[test]
     fn freeze_and_thaw_give_the_same_table() {
         let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
         let mut t = Table::new(&config.replay, 360, 9);
@@ -813,7 +888,7 @@ mod tests {
         for _ in 0..500 {
             t.insert(&stream.next_transition());
         }
-        let thawed = Table::thaw(&config.replay, 360, t.freeze());
+        let thawed = Table::thaw(&config.replay, 360, t.freeze()).unwrap();
         let mut a = blank();
         let mut b = blank();
         for i in 0..300 {

@@ -3,8 +3,8 @@
 
 use throng_shared::config::{Algorithm, Config};
 use throng_shared::wire::{
-    LAYOUT_VERSION, NO_ACTION_INDEX, RejectReason, TRANSITIONS_PER_BATCH, Transition,
-    TransitionBatch,
+    LAYOUT_VERSION, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, RejectReason,
+    TRANSITIONS_PER_BATCH, Transition, TransitionBatch,
 };
 
 /// The rules a transition of this run must follow.
@@ -16,6 +16,7 @@ pub struct Validator {
     discrete_actions: u32,
     action_dim: usize,
     n_step: u32,
+    gamma: f64,
     max_actors: u32,
 }
 
@@ -30,6 +31,7 @@ impl Validator {
             discrete_actions: config.discrete_actions() as u32,
             action_dim: config.continuous_action_dim(),
             n_step: config.n_step() as u32,
+            gamma: config.gamma(),
             max_actors: config.services.max_actors as u32,
         }
     }
@@ -66,7 +68,7 @@ impl Validator {
         }
         let in_space = match self.algorithm {
             Algorithm::Dqn => t.action_index < self.discrete_actions,
-            Algorithm::Ddpg => {
+            Algorithm::Ddpg | Algorithm::Td3 => {
                 t.action_index == NO_ACTION_INDEX
                     && t.action[..self.action_dim]
                         .iter()
@@ -77,10 +79,21 @@ impl Validator {
         if !in_space {
             return Err(RejectReason::ActionOutOfSpace);
         }
-        if !(0.0..=1.0).contains(&t.discount) || t.steps == 0 || t.steps > self.n_step {
+        if t.steps == 0 || t.steps > self.n_step || !self.discount_fits(t.discount, t.steps) {
             return Err(RejectReason::BadDiscount);
         }
+        if t.priority != NO_PRIORITY && !(0.0..=MAX_PRIORITY).contains(&t.priority) {
+            return Err(RejectReason::BadPriority);
+        }
         Ok(())
+    }
+}
+
+impl Validator {
+    /// Whether `discount` is 0 (a terminal state) or γ^k for k = `steps` (to f32 rounding).
+    fn discount_fits(&self, discount: f32, steps: u32) -> bool {
+        let expected = self.gamma.powi(steps as i32);
+        discount == 0.0 || (f64::from(discount) - expected).abs() <= 1e-5 * expected.max(1e-30)
     }
 }
 

@@ -1,101 +1,52 @@
 //! The 64-bit checksum every file and message of throng carries (weights, checkpoints,
-//! replay snapshots).
-//!
-//! Not cryptographic: it detects truncation, bit flips and mix-ups. Little-endian 64-bit words
-//! are folded in by a bijective step (xor, odd multiply, rotate), so changing any single word
-//! always changes the result; the length is folded in last, so a truncated input differs from
-//! the whole. [`Checksum`] computes it over data arriving in pieces (a file being streamed).
+//! replay snapshots, policy files): XXH3-64 (xxhash-rust), a maintained, fast, well-studied
+//! non-cryptographic hash. It detects truncation, bit flips and mix-ups, not tampering.
+//! [`Checksum`] computes it over data arriving in pieces (a file being streamed).
 
-use crate::seed::mix64;
-
-const START: u64 = 0x243f_6a88_85a3_08d3;
-
-fn fold(h: u64, word: u64) -> u64 {
-    (h ^ word)
-        .wrapping_mul(0x0000_0100_0000_01b3)
-        .rotate_left(29)
-}
+use xxhash_rust::xxh3::Xxh3;
 
 /// A checksum being computed over data fed in pieces of any size.
-#[derive(Debug, Clone)]
+#[derive(Clone, Default)]
 pub struct Checksum {
-    h: u64,
-    pending: [u8; 8],
-    pending_len: usize,
-    len: u64,
+    hasher: Xxh3,
 }
 
-impl Default for Checksum {
-    fn default() -> Self {
-        Self {
-            h: START,
-            pending: [0; 8],
-            pending_len: 0,
-            len: 0,
-        }
+impl std::fmt::Debug for Checksum {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Checksum").finish_non_exhaustive()
     }
 }
 
 impl Checksum {
     /// Feeds `bytes`.
-    pub fn update(&mut self, mut bytes: &[u8]) {
-        self.len += bytes.len() as u64;
-        if self.pending_len > 0 {
-            let take = (8 - self.pending_len).min(bytes.len());
-            self.pending[self.pending_len..self.pending_len + take].copy_from_slice(&bytes[..take]);
-            self.pending_len += take;
-            bytes = &bytes[take..];
-            if self.pending_len < 8 {
-                return;
-            }
-            self.h = fold(self.h, u64::from_le_bytes(self.pending));
-            self.pending_len = 0;
-        }
-        let mut chunks = bytes.chunks_exact(8);
-        for chunk in &mut chunks {
-            let mut word = [0u8; 8];
-            word.copy_from_slice(chunk);
-            self.h = fold(self.h, u64::from_le_bytes(word));
-        }
-        let rest = chunks.remainder();
-        self.pending[..rest.len()].copy_from_slice(rest);
-        self.pending_len = rest.len();
+    pub fn update(&mut self, bytes: &[u8]) {
+        self.hasher.update(bytes);
     }
 
     /// The checksum of everything fed.
     pub fn finish(&self) -> u64 {
-        let mut h = self.h;
-        if self.pending_len > 0 {
-            let mut word = [0u8; 8];
-            word[..self.pending_len].copy_from_slice(&self.pending[..self.pending_len]);
-            h = fold(h, u64::from_le_bytes(word));
-        }
-        mix64(h ^ self.len)
+        self.hasher.digest()
     }
 }
 
 /// Checksum of `bytes`.
 pub fn checksum(bytes: &[u8]) -> u64 {
-    let mut c = Checksum::default();
-    c.update(bytes);
-    c.finish()
+    xxhash_rust::xxh3::xxh3_64(bytes)
 }
 
 /// Checksum of the little-endian bytes of `values` (the same as `checksum` of those bytes),
-/// without materialising the bytes.
+/// converted a block at a time on the stack rather than materialised.
 pub fn checksum_f32(values: &[f32]) -> u64 {
-    let mut h = START;
-    let mut pairs = values.chunks_exact(2);
-    for pair in &mut pairs {
-        h = fold(
-            h,
-            u64::from(pair[0].to_bits()) | (u64::from(pair[1].to_bits()) << 32),
-        );
+    const BLOCK: usize = 1024;
+    let mut c = Checksum::default();
+    let mut buffer = [0u8; BLOCK * 4];
+    for block in values.chunks(BLOCK) {
+        for (bytes, v) in buffer.chunks_exact_mut(4).zip(block) {
+            bytes.copy_from_slice(&v.to_le_bytes());
+        }
+        c.update(&buffer[..block.len() * 4]);
     }
-    if let [last] = pairs.remainder() {
-        h = fold(h, u64::from(last.to_bits()));
-    }
-    mix64(h ^ (values.len() * 4) as u64)
+    c.finish()
 }
 
 #[cfg(test)]

@@ -75,6 +75,7 @@ pub struct Config {
     pub dqn: DqnConfig,
     pub exploration: ExplorationConfig,
     pub ddpg: DdpgConfig,
+    pub td3: Td3Config,
     pub actor: ActorConfig,
     pub replay: ReplayConfig,
     pub learner: LearnerConfig,
@@ -90,6 +91,16 @@ pub enum Algorithm {
     Dqn,
     /// Deep deterministic policy gradient over continuous velocities.
     Ddpg,
+    /// Twin delayed DDPG (Fujimoto et al. 2018) over continuous velocities.
+    Td3,
+}
+
+impl Algorithm {
+    /// Whether the policy is a deterministic network μ(s) over continuous velocities (DDPG and
+    /// TD3), rather than a Q-network over the discrete grid.
+    pub fn is_continuous(self) -> bool {
+        matches!(self, Algorithm::Ddpg | Algorithm::Td3)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -308,6 +319,7 @@ pub struct ExplorationConfig {
     pub schedule: EpsilonSchedule,
     pub base: f64,
     pub alpha: f64,
+    pub warmup_steps: u64,
     pub linear_start: f64,
     pub linear_end: f64,
     pub linear_steps: u64,
@@ -324,10 +336,33 @@ pub struct DdpgConfig {
     pub batch_size: usize,
     pub tau: f64,
     pub grad_clip_norm: f64,
+    pub output_init: f64,
+    pub noise: ActionNoise,
+    pub noise_sigma: f64,
+    pub noise_sigma_min: f64,
+    pub noise_decay_steps: u64,
     pub ou_theta: f64,
-    pub ou_sigma: f64,
-    pub ou_sigma_min: f64,
-    pub ou_decay_steps: u64,
+}
+
+/// The exploration noise added to μ(s) on the actors (DDPG and TD3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionNoise {
+    /// Independent Gaussian noise every step (TD3's choice).
+    Gaussian,
+    /// Ornstein–Uhlenbeck noise, correlated in time (DDPG's original choice).
+    #[serde(rename = "ou")]
+    OrnsteinUhlenbeck,
+}
+
+/// What TD3 adds to the DDPG settings it shares.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct Td3Config {
+    pub policy_noise: f64,
+    pub noise_clip: f64,
+    pub policy_delay: u64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -435,6 +470,7 @@ pub struct LearnerConfig {
     pub publish_interval: u64,
     pub report_interval: f64,
     pub checkpoint_interval: u64,
+    pub checkpoint_seconds: f64,
     pub keep_checkpoints: usize,
     pub max_updates: u64,
     pub prefetch: usize,
@@ -491,7 +527,17 @@ impl Config {
             }
             None => (String::new(), "default.toml".to_string()),
         };
-        let mut layers = vec![(parse_table(&text, &origin)?, origin.clone())];
+        Self::from_toml_with(&text, &origin, overrides)
+    }
+
+    /// `text` (from `origin`) laid over the defaults, then `overrides` over that.
+    pub fn from_toml_with(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
+        let origin = origin.to_string();
+        let mut layers = vec![(parse_table(text, &origin)?, origin.clone())];
         for item in overrides {
             layers.push((parse_override(item)?, format!("--set {item}")));
         }
@@ -511,9 +557,9 @@ impl Config {
         origin: &str,
     ) -> Result<Config, ConfigError> {
         let mut merged = parse_table(DEFAULT_TOML, "default.toml")?;
-        for (layer, layer_origin) in layers {
-            check_keys(&layer, &merged, "", &layer_origin)?;
-            merge(&mut merged, layer);
+        for (layer, layer_origin) in &layers {
+            check_keys(layer, &merged, "", layer_origin)?;
+            merge(&mut merged, layer.clone());
         }
         let config: Config =
             serde_path_to_error::deserialize(merged).map_err(|e| ConfigError::Key {
@@ -521,13 +567,19 @@ impl Config {
                 key: e.path().to_string(),
                 message: e.into_inner().to_string(),
             })?;
-        config
-            .validate()
-            .map_err(|(key, message)| ConfigError::Invalid {
+        config.validate().map_err(|(key, message)| {
+            // Name the layer the bad value came from: the last one that sets the key.
+            let origin = layers
+                .iter()
+                .rev()
+                .find(|(layer, _)| sets_key(layer, &key))
+                .map_or("default.toml", |(_, origin)| origin.as_str());
+            ConfigError::Invalid {
                 origin: origin.to_string(),
                 key,
                 message,
-            })?;
+            }
+        })?;
         Ok(config)
     }
 
@@ -559,7 +611,7 @@ impl Config {
     pub fn n_step(&self) -> usize {
         match self.run.algorithm {
             Algorithm::Dqn => self.dqn.n_step,
-            Algorithm::Ddpg => self.ddpg.n_step,
+            Algorithm::Ddpg | Algorithm::Td3 => self.ddpg.n_step,
         }
     }
 
@@ -567,7 +619,7 @@ impl Config {
     pub fn gamma(&self) -> f64 {
         match self.run.algorithm {
             Algorithm::Dqn => self.dqn.gamma,
-            Algorithm::Ddpg => self.ddpg.gamma,
+            Algorithm::Ddpg | Algorithm::Td3 => self.ddpg.gamma,
         }
     }
 
@@ -575,7 +627,7 @@ impl Config {
     pub fn batch_size(&self) -> usize {
         match self.run.algorithm {
             Algorithm::Dqn => self.dqn.batch_size,
-            Algorithm::Ddpg => self.ddpg.batch_size,
+            Algorithm::Ddpg | Algorithm::Td3 => self.ddpg.batch_size,
         }
     }
 
@@ -874,9 +926,18 @@ impl Config {
         c.require("ddpg.batch_size", g.batch_size >= 1, "must be at least 1");
         c.require("ddpg.tau", g.tau > 0.0 && g.tau <= 1.0, "must be in (0, 1]");
         c.non_negative("ddpg.grad_clip_norm", g.grad_clip_norm);
+        c.non_negative("ddpg.output_init", g.output_init);
+        c.non_negative("ddpg.noise_sigma", g.noise_sigma);
+        c.non_negative("ddpg.noise_sigma_min", g.noise_sigma_min);
         c.non_negative("ddpg.ou_theta", g.ou_theta);
-        c.non_negative("ddpg.ou_sigma", g.ou_sigma);
-        c.non_negative("ddpg.ou_sigma_min", g.ou_sigma_min);
+        let t = &self.td3;
+        c.non_negative("td3.policy_noise", t.policy_noise);
+        c.non_negative("td3.noise_clip", t.noise_clip);
+        c.require(
+            "td3.policy_delay",
+            t.policy_delay >= 1,
+            "must be at least 1",
+        );
 
         let act = &self.actor;
         c.require("actor.envs", act.envs >= 1, "must be at least 1");
@@ -920,6 +981,11 @@ impl Config {
             "learner.checkpoint_interval",
             ln.checkpoint_interval >= 1,
             "must be at least 1",
+        );
+        c.require(
+            "learner.checkpoint_seconds",
+            ln.checkpoint_seconds >= 0.0 && ln.checkpoint_seconds.is_finite(),
+            "must be zero (off) or a number of seconds",
         );
         c.require(
             "learner.keep_checkpoints",
@@ -1009,7 +1075,22 @@ fn parse_table(text: &str, origin: &str) -> Result<toml::Table, ConfigError> {
         })
 }
 
-/// Turns `a.b.c=value` into the table `{a = {b = {c = value}}}`.
+/// Whether `layer` sets the dotted `key` (`dqn.gamma`).
+fn sets_key(layer: &toml::Table, key: &str) -> bool {
+    let mut table = layer;
+    let mut parts = key.split('.').peekable();
+    while let Some(part) = parts.next() {
+        match table.get(part) {
+            None => return false,
+            Some(toml::Value::Table(inner)) if parts.peek().is_some() => table = inner,
+            Some(_) => return parts.peek().is_none(),
+        }
+    }
+    false
+}
+
+/// Turns `a.b.c=value` into the table `{a = {b = {c = value}}}`. A value that is not TOML but a
+/// bare word (`exploration.schedule=linear`) is taken as that string.
 fn parse_override(item: &str) -> Result<toml::Table, ConfigError> {
     let origin = format!("--set {item}");
     let Some((key, value)) = item.split_once('=') else {
@@ -1018,12 +1099,19 @@ fn parse_override(item: &str) -> Result<toml::Table, ConfigError> {
             message: "expected key=value".to_string(),
         });
     };
-    let value = parse_table(&format!("v = {}", value.trim()), &origin)?
-        .remove("v")
-        .ok_or_else(|| ConfigError::Syntax {
+    let value = value.trim();
+    let bare_word = !value.is_empty()
+        && value
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '/'));
+    let value = match parse_table(&format!("v = {value}"), &origin) {
+        Ok(mut table) => table.remove("v").ok_or_else(|| ConfigError::Syntax {
             origin: origin.clone(),
             message: "missing value".to_string(),
-        })?;
+        })?,
+        Err(_) if bare_word => toml::Value::String(value.to_string()),
+        Err(e) => return Err(e),
+    };
     let mut path: Vec<&str> = key.trim().split('.').collect();
     let Some(last) = path.pop() else {
         unreachable!("split always yields at least one piece")
@@ -1097,7 +1185,7 @@ mod tests {
     fn embedded_default_parses_and_validates() {
         let config = Config::default();
         assert_eq!(config.laser.beams(), 360);
-        assert_eq!(config.discrete_actions(), 18);
+        assert_eq!(config.discrete_actions(), 17);
         // The serialized form reads back to the same configuration.
         assert_eq!(
             Config::from_toml(&config.to_toml(), "roundtrip").unwrap(),
@@ -1216,6 +1304,32 @@ mod tests {
         assert_eq!(config.run.seed, 9);
         let err = Config::load(None, &["replay.capacty=5".into()]).unwrap_err();
         assert!(err.to_string().contains("replay.capacty"), "{err}");
+    }
+
+    #[test]
+    fn a_bare_word_override_is_a_string_and_a_bad_value_names_its_layer() {
+        let config = Config::load(None, &["exploration.schedule=linear".into()]).unwrap();
+        assert_eq!(config.exploration.schedule, EpsilonSchedule::Linear);
+        let config = Config::load(None, &["run.algorithm=td3".into()]).unwrap();
+        assert_eq!(config.run.algorithm, Algorithm::Td3);
+        // Lists and quoted strings are still TOML.
+        let config = Config::load(None, &["network.hidden=[64, 32]".into()]).unwrap();
+        assert_eq!(config.network.hidden, vec![64, 32]);
+        // A bad value is reported against the --set that gave it, not against default.toml.
+        let err = Config::load(None, &["dqn.gamma=1.5".into()]).unwrap_err();
+        assert!(err.to_string().starts_with("--set dqn.gamma=1.5:"), "{err}");
+        assert!(err.to_string().contains("dqn.gamma"), "{err}");
+        // ... and against the file that gave it.
+        let dir = std::env::temp_dir().join(format!("throng-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("bad.toml");
+        std::fs::write(&file, "[dqn]\ngamma = 2.0\n").unwrap();
+        let err = Config::load(Some(&file), &["run.seed=3".into()]).unwrap_err();
+        assert!(
+            err.to_string().starts_with(&file.display().to_string()),
+            "{err}"
+        );
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //! channels last (`[batch, positions, channels]`). It computes exactly what `Conv1d` does (a
 //! test checks it against burn's `Conv1d`), but burn 0.22's flex backend has no conv1d backward
 //! of its own and its generic fallback costs 6–7 forwards; unfold + matmul trains about twice
-//! as fast on these small networks (../shared/API-NOTES.md).
+//! as fast on these small networks (docs/burn-notes.md).
 
 use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::nn::{Linear, LinearConfig};
@@ -70,7 +70,7 @@ impl NetworkSpec {
         Self::base(config, 0, config.discrete_actions(), config.network.dueling)
     }
 
-    /// The DDPG actor μ(s): one output per action component, in [-1, 1].
+    /// The DDPG/TD3 actor μ(s): one output per action component, in [-1, 1].
     pub fn policy(config: &Config) -> Self {
         Self::base(config, 0, config.continuous_action_dim(), false)
     }
@@ -84,7 +84,7 @@ impl NetworkSpec {
     pub fn acting(config: &Config) -> Self {
         match config.run.algorithm {
             Algorithm::Dqn => Self::q_network(config),
-            Algorithm::Ddpg => Self::policy(config),
+            Algorithm::Ddpg | Algorithm::Td3 => Self::policy(config),
         }
     }
 
@@ -258,10 +258,54 @@ impl PolicyNetwork {
         }
     }
 
-    /// Scans and state → action `[batch, action_dim]` in [-1, 1].
+    /// Scans and state → action `[batch, action_dim]`, already projected onto what the robot
+    /// executes ([`project_actions`]): the critic scores exactly these actions.
     pub fn forward(&self, scans: Tensor<3>, state: Tensor<2>) -> Tensor<2> {
         let features = Tensor::cat(vec![self.trunk.forward(scans), state], 1);
-        tanh(self.output.forward(self.dense.forward(features)))
+        project_actions(tanh(self.output.forward(self.dense.forward(features))))
+    }
+
+    /// Re-draws the output layer uniform in ±`bound` (Lillicrap et al.: 3e-3, so the first
+    /// actions are near zero); `bound` 0 keeps it.
+    pub fn with_small_output(mut self, rng: &mut Rng, bound: f64) -> Self {
+        if bound > 0.0 {
+            self.output = initialize_uniform(self.output, rng, bound);
+        }
+        self
+    }
+}
+
+/// The one projection of a continuous action (units of the velocity limits) onto what the robot
+/// executes: every component into [-1, 1], then the linear velocity (the first two components)
+/// onto the unit disc, a / max(1, ‖a_xy‖), so |v| ≤ max_speed. μ's output, the actors' noisy
+/// actions, the transitions they store and TD3's smoothed target actions all pass through it;
+/// [`project_actions`] is the same on a batch of tensors.
+pub fn project_action(action: &mut [f32]) {
+    for a in action.iter_mut() {
+        *a = a.clamp(-1.0, 1.0);
+    }
+    let norm = action.iter().take(2).map(|a| a * a).sum::<f32>().sqrt();
+    // A projected action's norm can exceed 1 by rounding; leaving those alone makes the
+    // projection idempotent, so an action projected twice is the same action.
+    if norm > 1.0 + 4.0 * f32::EPSILON {
+        for a in action.iter_mut().take(2) {
+            *a /= norm;
+        }
+    }
+}
+
+/// [`project_action`] on every row of `[batch, action_dim]` (differentiable).
+pub fn project_actions(actions: Tensor<2>) -> Tensor<2> {
+    let [_, dim] = actions.dims();
+    let actions = actions.clamp(-1.0, 1.0);
+    let linear = actions.clone().narrow(1, 0, 2);
+    // The small constant keeps the square root's gradient finite at a = 0.
+    let norm = linear.clone().square().sum_dim(1).add_scalar(1e-12).sqrt();
+    let linear = linear / norm.clamp_min(1.0);
+    if dim > 2 {
+        Tensor::cat(vec![linear, actions.narrow(1, 2, dim - 2)], 1)
+    } else {
+        linear
     }
 }
 
@@ -289,42 +333,69 @@ impl CriticNetwork {
         let features = Tensor::cat(vec![self.trunk.forward(scans), state, action], 1);
         self.output.forward(self.dense.forward(features))
     }
+
+    /// Re-draws the output layer uniform in ±`bound` (the first Q values near 0); `bound` 0
+    /// keeps it.
+    pub fn with_small_output(mut self, rng: &mut Rng, bound: f64) -> Self {
+        if bound > 0.0 {
+            self.output = initialize_uniform(self.output, rng, bound);
+        }
+        self
+    }
 }
 
 /// Re-initialises every parameter from `rng`, the way PyTorch initialises `Linear`: weights and
 /// biases uniform in ±1/√fan_in. burn's own initialisers draw from a backend-global generator;
 /// this keeps initialisation a pure function of the run seed.
 pub fn initialize<M: Module>(module: M, rng: &mut Rng) -> M {
-    struct Initializer<'a> {
-        rng: &'a mut Rng,
-        fan_in: usize,
-    }
-    impl ModuleMapper for Initializer<'_> {
-        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-            // burn draws parameter ids from the OS; seeded ones keep checkpoints (the
-            // optimiser state is keyed by them) a function of the seed.
-            let (_, tensor, mapper) = param.consume();
-            let id = ParamId::from(self.rng.next_u64());
-            let shape = tensor.shape();
-            let dims = shape.dims::<D>();
-            if D >= 2 {
-                // Linear weights are [fan_in, fan_out]; the bias that follows shares fan_in.
-                self.fan_in = dims[0];
-            }
-            let bound = 1.0 / (self.fan_in.max(1) as f64).sqrt();
-            let values: Vec<f32> = (0..shape.num_elements())
-                .map(|_| self.rng.range(-bound, bound) as f32)
-                .collect();
-            let require_grad = tensor.is_require_grad();
-            let mut fresh =
-                Tensor::<D>::from_data(TensorData::new(values, shape), &tensor.device());
-            if require_grad {
-                fresh = fresh.require_grad();
-            }
-            Param::from_mapped_value(id, fresh, mapper)
+    module.map(&mut Initializer {
+        rng,
+        fan_in: 1,
+        bound: None,
+    })
+}
+
+/// Re-initialises every parameter of `module` uniform in ±`bound`, from `rng`.
+pub fn initialize_uniform<M: Module>(module: M, rng: &mut Rng, bound: f64) -> M {
+    module.map(&mut Initializer {
+        rng,
+        fan_in: 1,
+        bound: Some(bound),
+    })
+}
+
+/// Draws every parameter uniform in ±`bound`, or ±1/√fan_in when there is no fixed bound.
+struct Initializer<'a> {
+    rng: &'a mut Rng,
+    fan_in: usize,
+    bound: Option<f64>,
+}
+
+impl ModuleMapper for Initializer<'_> {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        // burn draws parameter ids from the OS; seeded ones keep checkpoints (the optimiser
+        // state is keyed by them) a function of the seed.
+        let (_, tensor, mapper) = param.consume();
+        let id = ParamId::from(self.rng.next_u64());
+        let shape = tensor.shape();
+        let dims = shape.dims::<D>();
+        if D >= 2 {
+            // Linear weights are [fan_in, fan_out]; the bias that follows shares fan_in.
+            self.fan_in = dims[0];
         }
+        let bound = self
+            .bound
+            .unwrap_or_else(|| 1.0 / (self.fan_in.max(1) as f64).sqrt());
+        let values: Vec<f32> = (0..shape.num_elements())
+            .map(|_| self.rng.range(-bound, bound) as f32)
+            .collect();
+        let require_grad = tensor.is_require_grad();
+        let mut fresh = Tensor::<D>::from_data(TensorData::new(values, shape), &tensor.device());
+        if require_grad {
+            fresh = fresh.require_grad();
+        }
+        Param::from_mapped_value(id, fresh, mapper)
     }
-    module.map(&mut Initializer { rng, fan_in: 1 })
 }
 
 /// A batch of observations laid out as the networks' inputs (host memory, reused).
@@ -490,7 +561,7 @@ mod tests {
         batch.push(&obs);
         batch.push(&obs);
         let (scans, state) = batch.to_tensors(&device);
-        assert_eq!(q.forward(scans.clone(), state.clone()).dims(), [2, 18]);
+        assert_eq!(q.forward(scans.clone(), state.clone()).dims(), [2, 17]);
         let policy = PolicyNetwork::new(&NetworkSpec::policy(&config), &device);
         let action = policy.forward(scans.clone(), state.clone());
         assert_eq!(action.dims(), [2, 2]);
@@ -524,10 +595,51 @@ mod tests {
         let (s2, t2) = batch.to_tensors(&nd_device);
         let a: Vec<f32> = flex.forward(s1, t1).into_data().iter::<f32>().collect();
         let b: Vec<f32> = nd.forward(s2, t2).into_data().iter::<f32>().collect();
-        assert_eq!(a.len(), 8 * 18);
+        assert_eq!(a.len(), 8 * 17);
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() <= 1e-4, "flex {x} vs ndarray {y}");
         }
+    }
+
+    #[test]
+    fn the_tensor_projection_is_the_slice_projection() {
+        let mut rng = Rng::new(11);
+        let rows: Vec<[f32; 3]> = (0..200)
+            .map(|_| {
+                [
+                    rng.range(-1.6, 1.6) as f32,
+                    rng.range(-1.6, 1.6) as f32,
+                    rng.range(-1.6, 1.6) as f32,
+                ]
+            })
+            .collect();
+        for dim in [2usize, 3] {
+            let input: Vec<f32> = rows.iter().flat_map(|r| r[..dim].to_vec()).collect();
+            let projected: Vec<f32> = project_actions(Tensor::from_data(
+                TensorData::new(input, [rows.len(), dim]),
+                &Device::flex(),
+            ))
+            .into_data()
+            .iter::<f32>()
+            .collect();
+            for (i, row) in rows.iter().enumerate() {
+                let mut expected = row[..dim].to_vec();
+                project_action(&mut expected);
+                let got = &projected[i * dim..(i + 1) * dim];
+                assert!(got[0].hypot(got[1]) <= 1.0 + 1e-6);
+                for (g, e) in got.iter().zip(&expected) {
+                    assert!((g - e).abs() < 1e-6, "{got:?} vs {expected:?}");
+                }
+            }
+        }
+        // A corner of the square lands on the disc; a point inside it stays.
+        let mut corner = [1.0f32, -1.0];
+        project_action(&mut corner);
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        assert!((corner[0] - s).abs() < 1e-6 && (corner[1] + s).abs() < 1e-6);
+        let mut inside = [0.3f32, 0.4];
+        project_action(&mut inside);
+        assert_eq!(inside, [0.3, 0.4]);
     }
 
     #[test]

@@ -7,6 +7,8 @@
 //! runs/<run-id>/checkpoints/<n>/   learner checkpoints (DONE marks a complete one)
 //! runs/<run-id>/replay/            the replay snapshot
 //! runs/<run-id>/reports/<p>.json   each process's final counters
+//! runs/<run-id>/reports/actor-<i>.<pid>.sent
+//!                                  what each process of each actor sent, kept current
 //! runs/<run-id>/plots/             learning curves
 //! ```
 
@@ -57,6 +59,31 @@ impl RunDir {
         self.root.join("reports").join(format!("{name}.json"))
     }
 
+    /// The counter of transitions that process `pid` of actor `actor_id` has sent (one file per
+    /// process: restarts, and later sessions resuming the run, each add one).
+    pub fn sent_counter_file(&self, actor_id: u32, pid: u32) -> PathBuf {
+        self.root
+            .join("reports")
+            .join(format!("actor-{actor_id}.{pid}.sent"))
+    }
+
+    /// Transitions sent by every process of every actor the run ever had, and the number of
+    /// those processes (read from their counters, which a killed actor leaves as they were at
+    /// its last batch).
+    pub fn transitions_sent(&self) -> (u64, usize) {
+        let Ok(entries) = std::fs::read_dir(self.root.join("reports")) else {
+            return (0, 0);
+        };
+        let counts: Vec<u64> = entries
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".sent"))
+            .filter_map(|e| std::fs::read(e.path()).ok())
+            .filter_map(|b| b.get(..8).and_then(|b| b.try_into().ok()))
+            .map(u64::from_le_bytes)
+            .collect();
+        (counts.iter().sum(), counts.len())
+    }
+
     /// Where plots go.
     pub fn plots_dir(&self) -> PathBuf {
         self.root.join("plots")
@@ -66,6 +93,33 @@ impl RunDir {
     pub fn write_report<T: serde::Serialize>(&self, name: &str, value: &T) -> std::io::Result<()> {
         let text = serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?;
         write_atomic(&self.report_file(name), &text)
+    }
+}
+
+/// A counter kept in a file, rewritten in place on every change: it survives a kill -9 of its
+/// writer (the page cache keeps the last write), which a report written at exit does not.
+#[derive(Debug)]
+pub struct CounterFile {
+    file: std::fs::File,
+}
+
+impl CounterFile {
+    /// Creates (or truncates) the counter at `path`, starting at 0.
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        let counter = Self {
+            file: std::fs::File::create(path)?,
+        };
+        counter.set(0)?;
+        Ok(counter)
+    }
+
+    /// Writes `value` (8 bytes, little-endian, at offset 0: one system call).
+    pub fn set(&self, value: u64) -> std::io::Result<()> {
+        use std::os::unix::fs::FileExt;
+        self.file.write_all_at(&value.to_le_bytes(), 0)
     }
 }
 
@@ -95,6 +149,23 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sent_counters_of_every_incarnation_add_up() {
+        let dir = std::env::temp_dir().join(format!("throng-run-sent-{}", std::process::id()));
+        let run = RunDir::new(&dir, "r");
+        assert_eq!(run.transitions_sent(), (0, 0));
+        let a = CounterFile::create(&run.sent_counter_file(0, 0)).unwrap();
+        a.set(640).unwrap();
+        drop(a); // as if killed: the file keeps its last value
+        let b = CounterFile::create(&run.sent_counter_file(0, 1)).unwrap();
+        b.set(128).unwrap();
+        let c = CounterFile::create(&run.sent_counter_file(1, 7)).unwrap();
+        c.set(64).unwrap();
+        c.set(192).unwrap();
+        assert_eq!(run.transitions_sent(), (640 + 128 + 192, 3));
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 
     #[test]
     fn atomic_writes_replace_the_whole_file() {

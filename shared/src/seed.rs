@@ -25,6 +25,8 @@ pub enum Stream {
     Evaluation = 5,
     /// The identity of an episode's scans (see `wire::Observation::scan_ids`).
     ScanIds = 6,
+    /// TD3's target-policy smoothing noise on the learner.
+    TargetSmoothing = 7,
 }
 
 /// SplitMix64's finaliser: a bijective 64-bit mix.

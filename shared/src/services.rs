@@ -40,6 +40,14 @@ pub enum ServiceError {
     /// The run id cannot be part of a service name or file prefix.
     #[error("run id `{0}` is not usable: use 1 to 48 characters from A-Z, a-z, 0-9, '-' and '_'")]
     BadRunId(String),
+    /// The directory above every run's iceoryx2 root is not private to this user.
+    #[error("{}: {reason}; remove it (or have its owner remove it) and start again", path.display())]
+    UnsafeRoot {
+        /// The directory.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// iceoryx2 refused to create the node.
     #[error("cannot create iceoryx2 node `{name}`: {message}")]
     Node {
@@ -57,6 +65,9 @@ pub enum ServiceError {
         message: String,
     },
 }
+
+/// The directory holding every run's iceoryx2 root (`<ROOTS>/<run-id>/`), private to its user.
+pub const ROOTS: &str = "/tmp/iceoryx2/throng";
 
 /// One run's namespace: the service-name prefix and the iceoryx2 configuration.
 #[derive(Debug, Clone)]
@@ -100,8 +111,10 @@ impl RunNamespace {
         Self::file_prefix_of(&self.run_id)
     }
 
+    /// `throng_<run-id>.`: run ids have no '.', so no run's prefix is the start of another's
+    /// (with `_` as the end, run `p` would own the files of run `p_x`).
     fn file_prefix_of(run_id: &str) -> String {
-        format!("throng_{run_id}_")
+        format!("throng_{run_id}.")
     }
 
     /// The directory under which iceoryx2 keeps the run's node and service records.
@@ -110,7 +123,46 @@ impl RunNamespace {
     }
 
     fn root_dir_of(run_id: &str) -> PathBuf {
-        PathBuf::from(format!("/tmp/iceoryx2/throng/{run_id}/"))
+        PathBuf::from(format!("{ROOTS}/{run_id}/"))
+    }
+
+    /// Creates `path` (for [`ROOTS`]) owner-only (0700) if it is missing, closes it to others if
+    /// it is ours, and refuses one that another user owns: a predictable path in /tmp that
+    /// someone else controls could read or spoof every run's services.
+    pub fn secure_dir(path: &std::path::Path) -> Result<(), ServiceError> {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+        let unsafe_root = |reason: String| ServiceError::UnsafeRoot {
+            path: path.to_path_buf(),
+            reason,
+        };
+        if !path.exists() {
+            // Another process may create it at the same moment: the checks below decide.
+            let _ = std::fs::DirBuilder::new()
+                .recursive(true)
+                .mode(0o700)
+                .create(path);
+        }
+        let meta = std::fs::symlink_metadata(path)
+            .map_err(|e| unsafe_root(format!("cannot be created or read: {e}")))?;
+        // /proc/self belongs to this process's effective user.
+        let me = std::fs::metadata("/proc/self")
+            .map_err(|e| unsafe_root(format!("cannot tell who this process runs as: {e}")))?
+            .uid();
+        if !meta.is_dir() {
+            return Err(unsafe_root("is not a directory".to_string()));
+        }
+        if meta.uid() != me {
+            return Err(unsafe_root(format!(
+                "is owned by user {}, not by this user ({me})",
+                meta.uid()
+            )));
+        }
+        if meta.mode() & 0o077 != 0 {
+            std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o700)).map_err(
+                |e| unsafe_root(format!("is open to other users and cannot be closed: {e}")),
+            )?;
+        }
+        Ok(())
     }
 
     /// The full name of `service` in this run: `throng/<run-id>/<service>`.
@@ -141,6 +193,7 @@ impl RunNamespace {
             name: name.to_string(),
             message,
         };
+        Self::secure_dir(std::path::Path::new(ROOTS))?;
         let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
@@ -528,7 +581,40 @@ mod tests {
     fn service_names_carry_the_run_namespace() {
         let ns = RunNamespace::new("exp-7_a").unwrap();
         assert_eq!(ns.service_name("transitions"), "throng/exp-7_a/transitions");
-        assert_eq!(ns.file_prefix(), "throng_exp-7_a_");
+        assert_eq!(ns.file_prefix(), "throng_exp-7_a.");
+        // No run's prefix starts another's, whatever the ids.
+        let other = RunNamespace::new("exp-7_a_x").unwrap();
+        assert!(!other.file_prefix().starts_with(&ns.file_prefix()));
+        assert!(!ns.file_prefix().starts_with(&other.file_prefix()));
+    }
+
+    #[test]
+    fn the_roots_directory_is_private_and_another_users_is_refused() {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let dir = std::env::temp_dir().join(format!("throng-roots-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let roots = dir.join("iceoryx2").join("throng");
+        RunNamespace::secure_dir(&roots).unwrap();
+        assert_eq!(std::fs::metadata(&roots).unwrap().mode() & 0o777, 0o700);
+        // Ours but open to others: closed.
+        std::fs::set_permissions(&roots, std::fs::Permissions::from_mode(0o777)).unwrap();
+        RunNamespace::secure_dir(&roots).unwrap();
+        assert_eq!(std::fs::metadata(&roots).unwrap().mode() & 0o777, 0o700);
+        // Someone else's (only root can hand a directory to another user).
+        let me = std::fs::metadata("/proc/self").unwrap().uid();
+        if me == 0 {
+            let c = std::ffi::CString::new(roots.to_str().unwrap()).unwrap();
+            // SAFETY: chown(2) on a NUL-terminated path we own.
+            assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
+            let err = RunNamespace::secure_dir(&roots).unwrap_err();
+            assert!(matches!(err, ServiceError::UnsafeRoot { .. }), "{err}");
+            assert!(err.to_string().contains("owned by user 65534"), "{err}");
+        }
+        // A file where the directory should be.
+        let file = dir.join("file");
+        std::fs::write(&file, b"x").unwrap();
+        assert!(RunNamespace::secure_dir(&file).is_err());
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]

@@ -223,7 +223,10 @@ pub enum PolicyFileError {
     },
 }
 
-const POLICY_MAGIC: &[u8; 8] = b"THRNGPOL";
+/// The policy file's magic, which is also its format: `THRNGPL2` has XXH3 checksums; the first
+/// format's `THRNGPOL` is refused by name.
+const POLICY_MAGIC: &[u8; 8] = b"THRNGPL2";
+const POLICY_MAGIC_V1: &[u8; 8] = b"THRNGPOL";
 
 /// A trained acting network on disk: the configuration it was trained with (which fixes its
 /// shape and action space), its weights header and its flat parameters.
@@ -282,6 +285,11 @@ impl PolicyFile {
             path: path.to_path_buf(),
             reason: reason.to_string(),
         };
+        if bytes.len() >= 8 && &bytes[..8] == POLICY_MAGIC_V1 {
+            return Err(malformed(
+                "a policy file of format 1 (an older throng); this build reads format 2",
+            ));
+        }
         if bytes.len() < 16 + 8 || &bytes[..8] != POLICY_MAGIC {
             return Err(malformed("no policy header"));
         }
@@ -293,9 +301,12 @@ impl PolicyFile {
                 path: path.to_path_buf(),
             });
         }
-        let mut at = 8;
+        let mut at: usize = 8;
         let mut take = |n: usize| -> Result<&[u8], PolicyFileError> {
-            let piece = body.get(at..at + n).ok_or_else(|| malformed("cut short"))?;
+            let end = at
+                .checked_add(n)
+                .ok_or_else(|| malformed("a length overflows"))?;
+            let piece = body.get(at..end).ok_or_else(|| malformed("cut short"))?;
             at += n;
             Ok(piece)
         };
@@ -329,7 +340,11 @@ impl PolicyFile {
             pedestrians,
             stage,
         };
-        let rest = take(header.len as usize * 4)?;
+        let bytes_of_values = usize::try_from(header.len)
+            .ok()
+            .and_then(|n| n.checked_mul(4))
+            .ok_or_else(|| malformed("the value count overflows"))?;
+        let rest = take(bytes_of_values)?;
         let values: Vec<f32> = rest
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))

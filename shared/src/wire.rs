@@ -8,14 +8,17 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the transition layout; the replay server refuses batches with another.
-pub const LAYOUT_VERSION: u32 = 1;
+/// 2: the state vector gained the clipped goal vector (8 values; 1 had 6).
+pub const LAYOUT_VERSION: u32 = 2;
 /// Largest number of beams a scan can have on the wire (360° at 1°).
 pub const MAX_BEAMS: usize = 360;
 /// Scans stacked into one observation (oldest first).
 pub const FRAMES: usize = 3;
 /// Length of the observation's state vector: goal distance / max range, cos and sin of the
-/// goal bearing, and the body-frame velocity (v_x, v_y, ω) in units of its limits.
-pub const STATE_DIM: usize = 6;
+/// goal bearing, the goal vector in the robot frame with its length clipped to 1 m (metres:
+/// fine near the goal, where the distance feature barely changes), and the body-frame velocity
+/// (v_x, v_y, ω) in units of its limits.
+pub const STATE_DIM: usize = 8;
 /// Length of a continuous command (v_x, v_y, ω), in units of the robot's limits.
 pub const ACTION_DIM: usize = 3;
 /// Transitions in one `transitions` message.
@@ -24,6 +27,11 @@ pub const TRANSITIONS_PER_BATCH: usize = 32;
 pub const NO_ACTION_INDEX: u32 = u32::MAX;
 /// `Transition::priority` when the actor computed none: the replay uses its current maximum.
 pub const NO_PRIORITY: f32 = -1.0;
+
+/// The largest priority |δ| the replay accepts or stores. This task's returns are tens at most,
+/// so a larger |δ| is a fault; one unbounded value would inflate the replay's maximum priority,
+/// which every new transition without a priority receives, for ever.
+pub const MAX_PRIORITY: f32 = 1.0e4;
 
 /// What the robot perceives at one control step: the last [`FRAMES`] laser scans and its goal
 /// and velocity.
@@ -144,9 +152,11 @@ pub struct WeightsHeader {
 pub enum Outcome {
     /// The waypoint was reached.
     Success = 0,
-    /// The robot ran into a person.
+    /// The robot ran into a person: it closed the gap faster along the contact normal than the
+    /// person did (`env::blame`).
     PersonCollision = 1,
-    /// A person walked into the robot while it stood still or moved away.
+    /// A person walked into the robot: they closed the gap faster than the robot did (from
+    /// behind, or running into a slow robot).
     StruckFromBehind = 2,
     /// The robot hit a wall or obstacle.
     WallCollision = 3,
@@ -297,21 +307,24 @@ pub enum RejectReason {
     LayoutVersion = 2,
     /// An action outside the action space.
     ActionOutOfSpace = 3,
-    /// A discount outside [0, 1], or a step count outside [1, n].
+    /// A discount that is neither 0 nor γ^k for the transition's k steps, or k outside [1, n].
     BadDiscount = 4,
     /// A batch whose `len` exceeds its capacity, or an actor id past the limit.
     MalformedBatch = 5,
+    /// An initial priority that is neither [`NO_PRIORITY`] nor within [0, [`MAX_PRIORITY`]].
+    BadPriority = 6,
 }
 
 impl RejectReason {
     /// Every reason, in discriminant order.
-    pub const ALL: [RejectReason; 6] = [
+    pub const ALL: [RejectReason; 7] = [
         RejectReason::NonFinite,
         RejectReason::RangeOutOfBounds,
         RejectReason::LayoutVersion,
         RejectReason::ActionOutOfSpace,
         RejectReason::BadDiscount,
         RejectReason::MalformedBatch,
+        RejectReason::BadPriority,
     ];
 
     /// The name used in logs and metrics.
@@ -323,6 +336,7 @@ impl RejectReason {
             RejectReason::ActionOutOfSpace => "action_out_of_space",
             RejectReason::BadDiscount => "bad_discount",
             RejectReason::MalformedBatch => "malformed_batch",
+            RejectReason::BadPriority => "bad_priority",
         }
     }
 }
@@ -425,23 +439,23 @@ mod tests {
             size_of::<Observation>(),
             2 * MAX_BEAMS * FRAMES + 8 * FRAMES + 4 * STATE_DIM
         );
-        assert_eq!(size_of::<Observation>(), 2208);
+        assert_eq!(size_of::<Observation>(), 2216);
         assert_eq!(align_of::<Observation>(), 8);
-        assert_eq!(size_of::<Transition>(), 4448);
+        assert_eq!(size_of::<Transition>(), 4464);
         assert_eq!(align_of::<Transition>(), 8);
         assert_eq!(
             size_of::<TransitionBatch>(),
-            56 + TRANSITIONS_PER_BATCH * 4448
+            56 + TRANSITIONS_PER_BATCH * 4464
         );
         assert_eq!(align_of::<TransitionBatch>(), 8);
         assert_eq!(size_of::<WeightsHeader>(), 56);
         assert_eq!(size_of::<EpisodeStats>(), 64);
         assert_eq!(size_of::<SampleRequest>(), 32);
         assert_eq!(size_of::<SampleResponseHeader>(), 32);
-        assert_eq!(size_of::<SampledTransition>(), 16 + 4448);
+        assert_eq!(size_of::<SampledTransition>(), 16 + 4464);
         assert_eq!(size_of::<PriorityUpdate>(), 16);
         assert_eq!(size_of::<ReplayStats>(), 8 * (14 + REJECT_REASONS));
-        assert_eq!(size_of::<ReplayStats>(), 160);
+        assert_eq!(size_of::<ReplayStats>(), 168);
         assert_eq!(size_of::<LearnerStatus>(), 24);
         assert_eq!(size_of::<EvaluationResult>(), 56);
     }

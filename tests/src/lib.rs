@@ -41,7 +41,11 @@ impl TestRun {
     /// A run named after `name`, configured by `toml` (laid over the defaults; `runs_dir` is
     /// set to the run's temporary directory).
     pub fn new(name: &str, toml: &str) -> Self {
-        let run_id = format!("{name}-{}", std::process::id());
+        Self::with_id(format!("{name}-{}", std::process::id()), toml)
+    }
+
+    /// A run with exactly the id `run_id` (see [`TestRun::new`]).
+    pub fn with_id(run_id: String, toml: &str) -> Self {
         let dir = std::env::temp_dir().join(format!("throng-e2e-{run_id}"));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("creating the test directory");
@@ -113,15 +117,9 @@ impl TestRun {
 
     /// Files in /dev/shm with the run's iceoryx2 prefix.
     pub fn shm_files(&self) -> Vec<PathBuf> {
-        let prefix = format!("throng_{}_", self.run_id);
-        std::fs::read_dir("/dev/shm")
-            .map(|d| {
-                d.filter_map(Result::ok)
-                    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-                    .map(|e| e.path())
-                    .collect()
-            })
-            .unwrap_or_default()
+        let ns = throng_shared::services::RunNamespace::new(&self.run_id)
+            .expect("test run ids are usable");
+        throng_shared::services::shm_files(&ns)
     }
 }
 

@@ -1,7 +1,8 @@
 //! Learning, for real and in CI: on a trivial scenario (an empty hallway, a short segment) a
-//! short lockstep run of DQN, and one of DDPG, each gives a greedy policy that reaches the
-//! waypoint far more often than the random policy does. Lockstep makes the runs reproducible,
-//! so these tests cannot pass or fail by luck of scheduling.
+//! short lockstep run of DQN, of DDPG and of TD3, each on seeds 1, 2 and 3, gives a greedy
+//! policy that reaches the waypoint far more often than the random policy does. Lockstep makes
+//! the runs reproducible, so these tests cannot pass or fail by luck of scheduling, and three
+//! seeds keep them from passing by the luck of one.
 
 use std::time::Duration;
 
@@ -10,8 +11,7 @@ use throng_tests::{SMALL, TestRun, bin_dir};
 
 /// SMALL on an empty, short hallway, with a fast learning rate and a short exploration decay;
 /// rounds of 200 env steps (4 environments) and 50 updates; the test sets the number of
-/// rounds. DDPG is the more seed-sensitive of the two here (at 6000 updates, greedy success
-/// ranged 0.16–1.0 over seeds 1–3 when this was tuned); lockstep makes seed 1 reproducible.
+/// rounds.
 const TRIVIAL: &str = r#"
 [scenario]
 pedestrians = 0
@@ -48,9 +48,9 @@ fn evaluate(run: &TestRun, policy: &str) -> Value {
     serde_json::from_slice(&output.stdout).expect("eval prints JSON")
 }
 
-/// Trains `algorithm` for `rounds` lockstep rounds on the trivial scenario and returns the
-/// (learned, random) success rates.
-fn learned_and_random_success(algorithm: &str, rounds: u32) -> (f64, f64) {
+/// Trains `algorithm` for `rounds` lockstep rounds of seed `seed` on the trivial scenario and
+/// returns the (learned, random) success rates.
+fn learned_and_random_success(algorithm: &str, rounds: u32, seed: u64) -> (f64, f64) {
     let small = SMALL
         .replace("[scenario]\npedestrians = 2\n", "")
         .replace("[dqn]\n", "[dqn]\nlearning_rate = 5e-4\n")
@@ -60,14 +60,21 @@ fn learned_and_random_success(algorithm: &str, rounds: u32) -> (f64, f64) {
         )
         .replace(
             "[ddpg]\n",
-            "[ddpg]\nactor_learning_rate = 1e-3\nn_step = 3\ntau = 0.01\nou_decay_steps = 3000\n",
+            "[ddpg]\nactor_learning_rate = 1e-3\ntau = 0.01\n",
         )
         .replace("envs = 2", "envs = 4");
     let toml = format!("{small}\n{TRIVIAL}rounds = {rounds}\n[run]\nalgorithm = \"{algorithm}\"\n");
-    let run = TestRun::new(&format!("learn-{algorithm}"), &toml);
+    let run = TestRun::new(&format!("learn-{algorithm}-s{seed}"), &toml);
     let mut sup = run.spawn(
         "supervisor",
-        &["run", "--actors", "1", "--lockstep", "--seed", "1"],
+        &[
+            "run",
+            "--actors",
+            "1",
+            "--lockstep",
+            "--seed",
+            &seed.to_string(),
+        ],
         "supervisor",
     );
     let status = sup.wait(Duration::from_secs(600));
@@ -78,27 +85,35 @@ fn learned_and_random_success(algorithm: &str, rounds: u32) -> (f64, f64) {
     let random = evaluate(&run, "random");
     let rate = |v: &Value| v["success_rate"].as_f64().expect("a success rate");
     eprintln!(
-        "{algorithm}: greedy success {:.2}, random {:.2}",
+        "{algorithm} seed {seed}: greedy success {:.2}, random {:.2}",
         rate(&learned),
         rate(&random)
     );
     (rate(&learned), rate(&random))
 }
 
-#[test]
-fn dqn_learns_the_empty_hallway_and_beats_random() {
-    let (learned, random) = learned_and_random_success("dqn", 80);
-    assert!(
-        learned >= random + 0.4,
-        "DQN greedy success {learned:.2} vs random {random:.2}"
-    );
+/// Trains `algorithm` on seeds 1–3 and checks each greedy policy against random.
+fn learns_on_every_seed(algorithm: &str, rounds: u32) {
+    for seed in 1..=3 {
+        let (learned, random) = learned_and_random_success(algorithm, rounds, seed);
+        assert!(
+            learned >= random + 0.4,
+            "{algorithm} seed {seed}: greedy success {learned:.2} vs random {random:.2}"
+        );
+    }
 }
 
 #[test]
-fn ddpg_learns_the_empty_hallway_and_beats_random() {
-    let (learned, random) = learned_and_random_success("ddpg", 120);
-    assert!(
-        learned >= random + 0.4,
-        "DDPG greedy success {learned:.2} vs random {random:.2}"
-    );
+fn dqn_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
+    learns_on_every_seed("dqn", 80);
+}
+
+#[test]
+fn ddpg_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
+    learns_on_every_seed("ddpg", 120);
+}
+
+#[test]
+fn td3_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
+    learns_on_every_seed("td3", 120);
 }

@@ -73,12 +73,19 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     bad_discount.discount = 1.5;
     let mut no_steps = valid();
     no_steps.steps = 0;
+    let mut not_gamma_to_the_k = valid();
+    not_gamma_to_the_k.discount = 0.5; // in [0, 1], but not γ¹ = 0.99
+    let mut huge_priority = valid();
+    huge_priority.priority = 1e9;
+    let mut negative_priority = valid();
+    negative_priority.priority = -3.0;
 
     // Each batch mixes good transitions with bad ones; whole-batch rejects come last.
     let mixed: Vec<Vec<Transition>> = vec![
         vec![valid(), non_finite, valid(), infinite],
         vec![too_far, valid()],
         vec![bad_action, valid(), bad_discount, no_steps],
+        vec![not_gamma_to_the_k, huge_priority, negative_priority],
     ];
     let valid_count = 4u64;
     let mut batches: Vec<Box<TransitionBatch>> = Vec::new();
@@ -87,9 +94,9 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
         batches.push(batch(i as u64, sent, transitions));
         sent += transitions.len() as u64;
     }
-    let mut wrong_layout = batch(3, sent, &[valid(), valid()]);
+    let mut wrong_layout = batch(4, sent, &[valid(), valid()]);
     wrong_layout.layout_version = LAYOUT_VERSION + 1;
-    let mut foreign_actor = batch(4, sent + 2, &[valid()]);
+    let mut foreign_actor = batch(5, sent + 2, &[valid()]);
     foreign_actor.actor_id = config.services.max_actors as u32;
     batches.push(wrong_layout);
     batches.push(foreign_actor);
@@ -130,8 +137,13 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     assert_eq!(rejected(RejectReason::ActionOutOfSpace), 1);
     assert_eq!(
         rejected(RejectReason::BadDiscount),
+        3,
+        "discount > 1, zero steps, a discount that is not γ^k"
+    );
+    assert_eq!(
+        rejected(RejectReason::BadPriority),
         2,
-        "discount > 1, zero steps"
+        "above MAX_PRIORITY, negative"
     );
     assert_eq!(rejected(RejectReason::LayoutVersion), 2, "the whole batch");
     assert_eq!(rejected(RejectReason::MalformedBatch), 1);

@@ -109,10 +109,16 @@ fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
 
 #[test]
 fn a_killed_learner_resumes_from_its_checkpoint() {
-    let run = TestRun::new("sup-learner", &config());
+    // Checkpoints by time alone (every 2 s; none by update count): a learner killed before
+    // any update-count checkpoint still resumes from one.
+    let toml = config()
+        .replace("checkpoint_interval = 40", "checkpoint_interval = 1000000")
+        .replace("[learner]\n", "[learner]\ncheckpoint_seconds = 2.0\n");
+    let run = TestRun::new("sup-learner", &toml);
     let sup = supervisor(&run, &[]);
     assert!(
-        wait_until(Duration::from_secs(180), || updates(&run) >= 100),
+        wait_until(Duration::from_secs(180), || updates(&run) >= 100
+            && run.run_dir().join("checkpoints").exists()),
         "no progress:\n{}",
         sup.log_text()
     );
@@ -158,18 +164,28 @@ fn a_killed_replay_server_restores_its_snapshot_and_every_transition_is_accounte
         .join("replay")
         .join("DONE")
         .exists()));
+    // Killed while it rewrites its periodic snapshot (the temporary file exists): the previous
+    // complete snapshot must survive (it used to be invalidated before the write began).
     let old = pids(&run)["replay-server"].as_u64().expect("replay pid");
+    let temporary = run.run_dir().join("replay").join(".snapshot.tmp");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !temporary.exists() {
+        assert!(Instant::now() < deadline, "no snapshot write seen");
+        std::thread::sleep(Duration::from_micros(200));
+    }
     kill9(old);
     assert!(wait_until(Duration::from_secs(30), || {
         pids(&run)["replay-server"]
             .as_u64()
             .is_some_and(|p| p != old)
     }));
-    assert!(wait_until(Duration::from_secs(60), || log_of(
-        &run,
-        "replay-server"
-    )
-    .contains("restored the replay snapshot")));
+    assert!(
+        wait_until(Duration::from_secs(60), || log_of(&run, "replay-server")
+            .contains("restored the replay snapshot")),
+        "{}",
+        log_of(&run, "replay-server")
+    );
+    assert!(!log_of(&run, "replay-server").contains("refusing"));
     let before = updates(&run);
     assert!(
         wait_until(Duration::from_secs(120), || updates(&run) >= before + 20),
@@ -303,6 +319,107 @@ fn lockstep_runs_with_one_seed_are_byte_identical_and_another_seed_differs() {
         "another seed, other metrics"
     );
     assert_ne!(manifest_a, manifest_c);
+}
+
+#[test]
+fn the_readme_lockstep_command_keeps_completing_rounds() {
+    // README's `--lockstep --seed 7` with the default configuration. The replay server's rate
+    // limiter used to hold the actors' batches back while the learner waited for the round:
+    // the run stalled after 9 rounds (160 updates) until its duration ended.
+    let run = TestRun::new("lock-readme", "");
+    let sup = supervisor(&run, &["--lockstep", "--seed", "7", "--duration", "600"]);
+    let rounds = |run: &TestRun| {
+        run.metrics()
+            .iter()
+            .filter(|r| r["kind"] == "learner")
+            .count()
+    };
+    assert!(
+        wait_until(Duration::from_secs(400), || updates(&run) >= 32 * 20),
+        "lockstep stalled at {} rounds, {} updates:\n{}",
+        rounds(&run),
+        updates(&run),
+        sup.log_text()
+    );
+    assert!(rounds(&run) >= 20, "{} rounds", rounds(&run));
+    // The status line shows the learner's real count, not 0.
+    assert!(
+        wait_until(Duration::from_secs(30), || {
+            sup.log_text()
+                .lines()
+                .any(|l| l.contains("| updates ") && !l.contains("| updates 0 "))
+        }),
+        "{}",
+        sup.log_text()
+    );
+    stop(&run, sup);
+}
+
+#[test]
+fn a_crash_inside_a_lockstep_run_ends_it_at_once_naming_the_process() {
+    let toml = format!(
+        "{}\n[lockstep]\nsteps_per_round = 200\nupdates_per_round = 8\nrounds = 100000\n",
+        SMALL.replace("min_size = 200", "min_size = 150")
+    );
+    let run = TestRun::new("lock-crash", &toml);
+    let mut sup = supervisor(&run, &["--lockstep", "--seed", "3", "--duration", "600"]);
+    assert!(
+        wait_until(Duration::from_secs(180), || updates(&run) >= 16),
+        "no progress:\n{}",
+        sup.log_text()
+    );
+    let killed = Instant::now();
+    kill9(pids(&run)["actor-1"].as_u64().expect("actor-1 pid"));
+    let status = sup.wait(Duration::from_secs(60));
+    assert!(!status.success(), "the run must fail: {}", sup.log_text());
+    assert!(
+        killed.elapsed() < Duration::from_secs(60),
+        "it waited {:?}",
+        killed.elapsed()
+    );
+    let log = sup.log_text();
+    assert!(
+        log.contains("actor-1 exited") && log.contains("lockstep"),
+        "{log}"
+    );
+    assert!(run.shm_files().is_empty(), "{:?}", run.shm_files());
+}
+
+#[test]
+fn ending_a_run_leaves_a_run_whose_id_extends_its_id_alone() {
+    // Run `iso-<pid>` and run `iso-<pid>_x`: cleanup by the prefix `throng_iso-<pid>_` used to
+    // delete the second run's shared memory when the first ended.
+    let first = TestRun::new("iso", &config());
+    let second = TestRun::with_id(format!("{}_x", first.run_id), &config());
+    let a = supervisor(&first, &["--duration", "15"]);
+    let b = supervisor(&second, &[]);
+    assert!(wait_until(Duration::from_secs(120), || updates(&first) > 0
+        && updates(&second) > 0));
+    let mut a = a;
+    assert!(
+        a.wait(Duration::from_secs(120)).success(),
+        "{}",
+        a.log_text()
+    );
+    assert!(first.shm_files().is_empty());
+    assert!(
+        !second.shm_files().is_empty(),
+        "the second run's shared memory went with the first run"
+    );
+    // The second run still works: a killed actor comes back and delivers again.
+    let old = pids(&second)["actor-0"].as_u64().expect("actor-0 pid");
+    kill9(old);
+    assert!(wait_until(Duration::from_secs(30), || {
+        pids(&second)["actor-0"].as_u64().is_some_and(|p| p != old)
+    }));
+    let before = updates(&second);
+    assert!(wait_until(Duration::from_secs(120), || updates(&second) >= before + 40));
+    stop(&second, b);
+    let report = second.report("actor-0");
+    assert!(
+        report["transitions_sent"].as_u64().unwrap() > 0,
+        "the restarted actor delivered nothing: {report}"
+    );
 }
 
 #[test]

@@ -1,0 +1,314 @@
+//! Twin delayed deep deterministic policy gradient (TD3; Fujimoto, van Hoof and Meger 2018,
+//! Algorithm 1).
+//!
+//! One update, in the paper's order:
+//! 1. a minibatch of transitions (s, a, R, γ^k, s') from the replay;
+//! 2. target-policy smoothing: ã = μ'(s') + clip(ε, −c, c), ε ~ N(0, σ̃), projected onto the
+//!    executable actions (`project_actions`, as every action is);
+//! 3. the clipped double-Q target y = R + γ^k · min(Q'₁(s', ã), Q'₂(s', ã));
+//! 4. a step of each critic on the importance-weighted squared error of y − Q_i(s, a);
+//! 5. every `policy_delay` updates: an actor step along ∇_θ Q₁(s, μ_θ(s)), then soft updates
+//!    θ' ← τθ + (1 − τ)θ' of the actor and both critics' targets.
+//!
+//! As in `ddpg.rs` (whose critic and actor steps this shares): n-step returns, prioritized
+//! replay (the new priority is |y − Q₁(s, a)|), exploration noise on the actors, gradient-norm
+//! clipping. The smoothing noise is drawn from the learner's own generator, seeded from the
+//! run seed and kept in checkpoints, so lockstep runs stay byte-identical.
+
+use burn::optim::ModuleOptimizer;
+use burn::prelude::*;
+
+use crate::batch::DeviceBatch;
+use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
+use crate::ddpg::{actor_step, critic_step, mean_q_of_policy, new_critic, new_policy};
+use crate::dqn::UpdateOutput;
+use crate::optim::{adam, soft_update};
+use throng_shared::config::{Config, DdpgConfig, Td3Config};
+use throng_shared::network::{CriticNetwork, PolicyNetwork, project_actions};
+use throng_shared::seed::{Rng, Stream, derive};
+
+/// The target action ã = project(μ'(s') + clip(noise, −clip, clip)), `[B, action_dim]`.
+pub fn smoothed_target_action(next_action: Tensor<2>, noise: Tensor<2>, clip: f64) -> Tensor<2> {
+    project_actions(next_action + noise.clamp(-clip, clip))
+}
+
+/// The clipped double-Q target y = R + γ^k · min(Q'₁, Q'₂), all `[B, 1]`.
+pub fn twin_target(
+    reward: Tensor<2>,
+    discount: Tensor<2>,
+    next_q1: Tensor<2>,
+    next_q2: Tensor<2>,
+) -> Tensor<2> {
+    reward + discount * next_q1.min_pair(next_q2)
+}
+
+/// The TD3 agent.
+pub struct Td3 {
+    config: DdpgConfig,
+    td3: Td3Config,
+    actor: PolicyNetwork,
+    critics: [CriticNetwork; 2],
+    actor_target: PolicyNetwork,
+    critic_targets: [CriticNetwork; 2],
+    actor_optimizer: ModuleOptimizer,
+    critic_optimizers: [ModuleOptimizer; 2],
+    /// Draws the target-policy smoothing noise.
+    rng: Rng,
+    updates: u64,
+}
+
+impl Td3 {
+    /// A fresh agent on `device` (autodiff), targets equal to the networks.
+    pub fn new(config: &Config, device: &Device, rng: &mut Rng) -> Self {
+        let actor = new_policy(config, device, rng);
+        let critics = [
+            new_critic(config, device, rng),
+            new_critic(config, device, rng),
+        ];
+        Self {
+            config: config.ddpg.clone(),
+            td3: config.td3.clone(),
+            actor_target: actor.valid(),
+            critic_targets: [critics[0].valid(), critics[1].valid()],
+            actor,
+            critics,
+            actor_optimizer: adam(),
+            critic_optimizers: [adam(), adam()],
+            rng: Rng::new(derive(config.run.seed, Stream::TargetSmoothing, &[])),
+            updates: 0,
+        }
+    }
+
+    /// Updates performed.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// Smoothing noise N(0, policy_noise) of the shape of `like`, on its device.
+    fn smoothing_noise(&mut self, like: &Tensor<2>) -> Tensor<2> {
+        let [rows, cols] = like.dims();
+        let sigma = self.td3.policy_noise;
+        let values: Vec<f32> = (0..rows * cols)
+            .map(|_| (sigma * self.rng.normal()) as f32)
+            .collect();
+        Tensor::from_data(TensorData::new(values, [rows, cols]), &like.device())
+    }
+
+    /// One update on `batch` (see the module docs). The loss and Q reported are critic 1's.
+    pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
+        // 2. ã = project(μ'(s') + clip(ε, −c, c)).
+        let next_action = self
+            .actor_target
+            .forward(batch.next_scans.clone(), batch.next_state.clone());
+        let noise = self.smoothing_noise(&next_action);
+        let next_action = smoothed_target_action(next_action, noise, self.td3.noise_clip);
+
+        // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)).
+        let [next_q1, next_q2] = self.critic_targets.each_ref().map(|target| {
+            target.forward(
+                batch.next_scans.clone(),
+                batch.next_state.clone(),
+                next_action.clone(),
+            )
+        });
+        let y = twin_target(
+            batch.reward.clone(),
+            batch.discount.clone(),
+            next_q1,
+            next_q2,
+        );
+
+        // 4. Both critics toward y.
+        let c = &self.config;
+        let (critic1, step) = critic_step(
+            self.critics[0].clone(),
+            &mut self.critic_optimizers[0],
+            c,
+            batch,
+            y.clone(),
+        );
+        let (critic2, _) = critic_step(
+            self.critics[1].clone(),
+            &mut self.critic_optimizers[1],
+            c,
+            batch,
+            y,
+        );
+        self.critics = [critic1, critic2];
+        self.updates += 1;
+
+        // 5. Delayed: the actor along Q₁, then the soft target updates.
+        if self.updates.is_multiple_of(self.td3.policy_delay) {
+            self.actor = actor_step(
+                self.actor.clone(),
+                &mut self.actor_optimizer,
+                c,
+                &self.critics[0],
+                batch,
+            );
+            self.actor_target = soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau);
+            for (target, critic) in self.critic_targets.iter_mut().zip(&self.critics) {
+                *target = soft_update(target.clone(), &critic.valid(), c.tau);
+            }
+        }
+        UpdateOutput {
+            loss: step.loss,
+            mean_q: step.mean_q,
+            td_abs: step.td_abs,
+            grad_norm: step.grad_norm,
+        }
+    }
+
+    /// The network the actors act with (a plain copy of μ).
+    pub fn acting_network(&self) -> PolicyNetwork {
+        self.actor.valid()
+    }
+
+    /// Mean Q₁(s, μ(s)) over the given states.
+    pub fn mean_q_of_policy(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
+        mean_q_of_policy(&self.actor, &self.critics[0], scans, state)
+    }
+
+    /// Writes the agent's parts into a checkpoint.
+    pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
+        w.module("actor.bpk", &self.actor)?;
+        w.module("actor_target.bpk", &self.actor_target)?;
+        w.optimizer("actor_adam.bpk", &self.actor_optimizer)?;
+        for i in 0..2 {
+            w.module(&format!("critic{}.bpk", i + 1), &self.critics[i])?;
+            w.module(
+                &format!("critic{}_target.bpk", i + 1),
+                &self.critic_targets[i],
+            )?;
+            w.optimizer(
+                &format!("critic{}_adam.bpk", i + 1),
+                &self.critic_optimizers[i],
+            )?;
+        }
+        w.json("td3_rng.json", &self.rng)
+    }
+
+    /// Restores the agent's parts from a checkpoint taken after `updates` updates.
+    pub fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
+        self.actor = r.module("actor.bpk", self.actor.clone())?;
+        self.actor_target = r.module("actor_target.bpk", self.actor_target.clone())?;
+        self.actor_optimizer = r.optimizer("actor_adam.bpk", adam())?;
+        for i in 0..2 {
+            self.critics[i] = r.module(&format!("critic{}.bpk", i + 1), self.critics[i].clone())?;
+            self.critic_targets[i] = r.module(
+                &format!("critic{}_target.bpk", i + 1),
+                self.critic_targets[i].clone(),
+            )?;
+            self.critic_optimizers[i] =
+                r.optimizer(&format!("critic{}_adam.bpk", i + 1), adam())?;
+        }
+        self.rng = r.json("td3_rng.json")?;
+        self.updates = updates;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ddpg::tests::{tiny_batch, tiny_config};
+    use crate::optim::training_device;
+    use throng_shared::config::Backend;
+    use throng_shared::weights::flatten;
+
+    fn t(values: &[f32], rows: usize) -> Tensor<2> {
+        let cols = values.len() / rows;
+        Tensor::from_data(
+            TensorData::new(values.to_vec(), [rows, cols]),
+            &Device::flex(),
+        )
+    }
+
+    fn values(x: Tensor<2>) -> Vec<f32> {
+        x.into_data().iter::<f32>().collect()
+    }
+
+    #[test]
+    fn the_target_takes_the_smaller_twin() {
+        let y = twin_target(
+            t(&[1.0, -0.5, 0.0], 3),
+            t(&[0.9, 0.0, 0.5], 3),
+            t(&[2.0, 7.0, -4.0], 3),
+            t(&[3.0, 1.0, -2.0], 3),
+        );
+        // 1 + 0.9·min(2, 3); −0.5 + 0 (terminal); 0 + 0.5·min(−4, −2).
+        assert_eq!(values(y), vec![1.0 + 0.9 * 2.0, -0.5, 0.5 * -4.0]);
+    }
+
+    #[test]
+    fn smoothing_noise_is_clipped_and_the_action_projected() {
+        let a = smoothed_target_action(
+            t(&[0.1, 0.2, 0.5, 0.0, 0.9, 0.9], 3),
+            t(&[0.3, -2.0, 0.1, 0.1, 0.5, 0.5], 3),
+            0.5,
+        );
+        let v = values(a);
+        // Row 1: (0.1 + 0.3, 0.2 − 0.5): the −2 is clipped to −0.5.
+        assert!(
+            (v[0] - 0.4).abs() < 1e-6 && (v[1] + 0.3).abs() < 1e-6,
+            "{v:?}"
+        );
+        // Row 2: (0.6, 0.1), inside the disc: unchanged.
+        assert!(
+            (v[2] - 0.6).abs() < 1e-6 && (v[3] - 0.1).abs() < 1e-6,
+            "{v:?}"
+        );
+        // Row 3: (1.4, 1.4) → clamped to (1, 1) → onto the unit disc (1/√2, 1/√2).
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        assert!((v[4] - s).abs() < 1e-5 && (v[5] - s).abs() < 1e-5, "{v:?}");
+    }
+
+    #[test]
+    fn the_actor_and_targets_move_only_every_policy_delay_updates() {
+        let config = tiny_config("td3");
+        assert_eq!(config.td3.policy_delay, 2);
+        let device = training_device(Backend::Flex);
+        let mut agent = Td3::new(&config, &device, &mut Rng::new(1));
+        let batch = tiny_batch(&config, 16, 1.0, 2);
+        let actor0 = flatten(&agent.acting_network());
+        let target0 = flatten(&agent.critic_targets[0]);
+        let critic0 = flatten(&agent.critics[0].valid());
+
+        agent.update(&batch); // update 1: critics only
+        assert_eq!(flatten(&agent.acting_network()), actor0);
+        assert_eq!(flatten(&agent.critic_targets[0]), target0);
+        let critic1 = flatten(&agent.critics[0].valid());
+        assert_ne!(critic1, critic0);
+
+        agent.update(&batch); // update 2: actor and targets too
+        let actor2 = flatten(&agent.acting_network());
+        assert_ne!(actor2, actor0);
+        // The soft update moved each target parameter by τ of its gap to the critic.
+        let tau = config.ddpg.tau as f32;
+        let critic2 = flatten(&agent.critics[0].valid());
+        let target2 = flatten(&agent.critic_targets[0]);
+        for ((t2, t0), c2) in target2.iter().zip(&target0).zip(&critic2) {
+            let expected = t0 + tau * (c2 - t0);
+            assert!((t2 - expected).abs() <= 1e-6 * (1.0 + expected.abs()));
+        }
+        assert_eq!(agent.updates(), 2);
+    }
+
+    #[test]
+    fn the_twins_start_different_and_learn_the_same_batch() {
+        let config = tiny_config("td3");
+        let device = training_device(Backend::Flex);
+        let mut agent = Td3::new(&config, &device, &mut Rng::new(4));
+        assert_ne!(
+            flatten(&agent.critics[0].valid()),
+            flatten(&agent.critics[1].valid())
+        );
+        let batch = tiny_batch(&config, 32, 1.0, 5);
+        let first = agent.update(&batch);
+        let mut last = first.clone();
+        for _ in 0..60 {
+            last = agent.update(&batch);
+        }
+        assert!(last.loss < first.loss, "{} → {}", first.loss, last.loss);
+    }
+}
