@@ -48,27 +48,17 @@ pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetw
     .with_small_output(rng, config.ddpg.output_init)
 }
 
-/// What a critic step reports.
-pub struct CriticStep {
-    /// The importance-weighted mean squared error.
-    pub loss: f32,
-    /// Mean Q(s, a) over the batch, before the step.
-    pub mean_q: f32,
-    /// |y − Q(s, a)| per transition.
-    pub td_abs: Vec<f32>,
-    /// The gradient's global norm before clipping.
-    pub grad_norm: f32,
-}
-
 /// A critic step toward the target `y` `[B, 1]`: the importance-weighted squared error
-/// mean(w · (y − Q(s, a))²), clipped, one Adam step. Returns the new critic.
+/// mean(w · (y − Q(s, a))²), clipped, one Adam step. Returns the new critic and what the step
+/// reports: that loss, the mean Q(s, a) before the step, |y − Q| per transition (the new
+/// priorities) and the gradient norm before clipping.
 pub fn critic_step(
     critic: CriticNetwork,
     optimizer: &mut ModuleOptimizer,
     config: &DdpgConfig,
     batch: &DeviceBatch,
     y: Tensor<2>,
-) -> (CriticNetwork, CriticStep) {
+) -> (CriticNetwork, UpdateOutput) {
     let q = critic.forward(
         batch.scans.clone(),
         batch.state.clone(),
@@ -79,7 +69,7 @@ pub fn critic_step(
     let mut grads = GradientsParams::from_grads(loss.backward(), &critic);
     let grad_norm = clip_global_norm(&critic, &mut grads, config.grad_clip_norm);
     let critic = optimizer.step(config.critic_learning_rate, critic, grads);
-    let step = CriticStep {
+    let step = UpdateOutput {
         loss: loss.into_scalar::<f32>(),
         mean_q: q.mean().into_scalar::<f32>(),
         td_abs: td.abs().into_data().iter::<f32>().collect(),
@@ -173,12 +163,7 @@ impl Ddpg {
         self.actor_target = soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau);
         self.critic_target = soft_update(self.critic_target.clone(), &self.critic.valid(), c.tau);
         self.updates += 1;
-        UpdateOutput {
-            loss: step.loss,
-            mean_q: step.mean_q,
-            td_abs: step.td_abs,
-            grad_norm: step.grad_norm,
-        }
+        step
     }
 
     /// The network the actors act with (a plain copy of μ).

@@ -150,10 +150,11 @@ impl Dqn {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn t(values: &[f32], rows: usize) -> Tensor<2> {
+    /// A `[rows, len / rows]` tensor of `values` on flex.
+    pub(crate) fn t(values: &[f32], rows: usize) -> Tensor<2> {
         let cols = values.len() / rows;
         Tensor::from_data(
             TensorData::new(values.to_vec(), [rows, cols]),

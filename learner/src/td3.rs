@@ -151,12 +151,7 @@ impl Td3 {
                 *target = soft_update(target.clone(), &critic.valid(), c.tau);
             }
         }
-        UpdateOutput {
-            loss: step.loss,
-            mean_q: step.mean_q,
-            td_abs: step.td_abs,
-            grad_norm: step.grad_norm,
-        }
+        step
     }
 
     /// The network the actors act with (a plain copy of μ).
@@ -212,17 +207,10 @@ impl Td3 {
 mod tests {
     use super::*;
     use crate::ddpg::tests::{tiny_batch, tiny_config};
+    use crate::dqn::tests::t;
     use crate::optim::training_device;
     use throng_shared::config::Backend;
     use throng_shared::weights::flatten;
-
-    fn t(values: &[f32], rows: usize) -> Tensor<2> {
-        let cols = values.len() / rows;
-        Tensor::from_data(
-            TensorData::new(values.to_vec(), [rows, cols]),
-            &Device::flex(),
-        )
-    }
 
     fn values(x: Tensor<2>) -> Vec<f32> {
         x.into_data().iter::<f32>().collect()
