@@ -12,12 +12,12 @@ use throng_shared::wire::{
 };
 use throng_tests::{SMALL, TestRun};
 
-/// A transition the SMALL config accepts.
+/// A transition the SMALL config accepts (one step: its discount is γ).
 fn valid() -> Transition {
     Transition {
         action_index: 1,
         reward: 0.5,
-        discount: 0.99,
+        discount: Config::default().gamma() as f32,
         priority: NO_PRIORITY,
         steps: 1,
         ..Transition::ZERO
@@ -74,7 +74,7 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     let mut no_steps = valid();
     no_steps.steps = 0;
     let mut not_gamma_to_the_k = valid();
-    not_gamma_to_the_k.discount = 0.5; // in [0, 1], but not γ¹ = 0.99
+    not_gamma_to_the_k.discount = 0.5; // in [0, 1], but not γ¹
     let mut huge_priority = valid();
     huge_priority.priority = 1e9;
     let mut negative_priority = valid();
