@@ -61,6 +61,17 @@ fn stop(run: &TestRun, mut sup: Proc) {
     );
 }
 
+/// Checkpoint directories with their DONE marker.
+fn complete_checkpoints(run: &TestRun) -> usize {
+    std::fs::read_dir(run.run_dir().join("checkpoints"))
+        .map(|d| {
+            d.flatten()
+                .filter(|e| e.path().join("DONE").exists())
+                .count()
+        })
+        .unwrap_or(0)
+}
+
 fn log_of(run: &TestRun, role: &str) -> String {
     std::fs::read_to_string(run.run_dir().join("logs").join(format!("{role}.log")))
         .unwrap_or_default()
@@ -118,7 +129,7 @@ fn a_killed_learner_resumes_from_its_checkpoint() {
     let sup = supervisor(&run, &[]);
     assert!(
         wait_until(Duration::from_secs(180), || updates(&run) >= 100
-            && run.run_dir().join("checkpoints").exists()),
+            && complete_checkpoints(&run) > 0),
         "no progress:\n{}",
         sup.log_text()
     );
