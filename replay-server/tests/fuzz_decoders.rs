@@ -16,7 +16,7 @@ use throng_shared::checksum::checksum;
 use throng_shared::config::Config;
 use throng_shared::seed::Rng;
 use throng_shared::wire::{
-    LAYOUT_VERSION, ReplayStats, TRANSITIONS_PER_BATCH, Transition, TransitionBatch,
+    LAYOUT_VERSION, NO_PRIORITY, ReplayStats, TRANSITIONS_PER_BATCH, Transition, TransitionBatch,
 };
 
 const HEADER: usize = 32;
@@ -152,8 +152,19 @@ fn random_transition_batches_are_validated_never_a_panic() {
             transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
         });
         let mut stream = SyntheticStream::new(case as u64, config.laser.beams());
+        let max_mm = (config.laser.max_range * 1000.0) as u16;
         for t in batch.transitions.iter_mut() {
+            // A valid transition of this run first, then damage to some of its fields.
             *t = stream.next_transition();
+            for frame in t.obs.scans.iter_mut().chain(t.next_obs.scans.iter_mut()) {
+                for r in frame.iter_mut().take(config.laser.beams()) {
+                    *r = (*r).min(max_mm);
+                }
+            }
+            t.steps = 1;
+            t.discount = config.gamma() as f32;
+            t.action_index = rng.below(config.discrete_actions() as u64) as u32;
+            t.priority = NO_PRIORITY;
             // Random bit patterns in the scalar fields, NaN and infinities among them.
             let float = |rng: &mut Rng| f32::from_bits(rng.next_u64() as u32);
             if rng.chance(0.3) {
@@ -186,4 +197,5 @@ fn random_transition_batches_are_validated_never_a_panic() {
         }
     }
     eprintln!("transitions accepted: {accepted}");
+    assert!(accepted > 0, "the undamaged transitions must pass");
 }
