@@ -8,7 +8,11 @@ if ! command -v cargo >/dev/null 2>&1; then
   echo "$tool: cargo not found; install Rust from https://rustup.rs" >&2
   exit 1
 fi
-if ! cargo build --release --quiet --workspace --bins; then
+if [ ! -x "$root/target/release/supervisor" ]; then
+  echo "$tool: building the release binaries first (burn's first build takes about 12 minutes on 2 cores; later starts rebuild only what changed)" >&2
+fi
+# cargo's own progress (crates compiled, the one compiling) shows on a terminal.
+if ! cargo build --release --workspace --bins; then
   echo "$tool: the release build failed" >&2
   exit 1
 fi
