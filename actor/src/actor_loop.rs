@@ -97,11 +97,11 @@ pub struct ActorReport {
 /// The exploration noise of one environment (Gaussian, or Ornstein–Uhlenbeck's state), in
 /// units of the velocity limits.
 #[derive(Debug, Clone)]
-struct OuNoise {
+struct ExplorationNoise {
     state: [f64; ACTION_DIM],
 }
 
-impl OuNoise {
+impl ExplorationNoise {
     /// μ(s) + this step's noise, through the projection μ's own output went through
     /// (`project_action`): the action the robot executes. Gaussian noise is drawn afresh;
     /// Ornstein–Uhlenbeck's state x moves by −θx + σ·N(0, 1).
@@ -242,7 +242,7 @@ pub struct Actor {
     envs: Vec<Env>,
     episode: Vec<u64>,
     explore_rng: Vec<Rng>,
-    noise: Vec<OuNoise>,
+    noise: Vec<ExplorationNoise>,
     nstep: Vec<NStepBuffer>,
     /// Transitions whose next observation is env i's current one, with Q(s, a): they get
     /// their priority from the next forward pass.
@@ -271,7 +271,7 @@ impl Actor {
             episode: vec![0; k],
             explore_rng: vec![Rng::new(0); k],
             noise: vec![
-                OuNoise {
+                ExplorationNoise {
                     state: [0.0; ACTION_DIM]
                 };
                 k
@@ -762,7 +762,7 @@ mod tests {
         let limits = Config::default().robot;
         let mut rng = Rng::new(1);
         for kind in [ActionNoise::Gaussian, ActionNoise::OrnsteinUhlenbeck] {
-            let mut noise = OuNoise {
+            let mut noise = ExplorationNoise {
                 state: [0.0; ACTION_DIM],
             };
             for _ in 0..1000 {
