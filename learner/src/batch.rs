@@ -140,3 +140,33 @@ impl HostBatch {
         }
     }
 }
+
+impl DeviceBatch {
+    /// Transitions in the batch.
+    pub fn len(&self) -> usize {
+        self.keys.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.keys.is_empty()
+    }
+
+    /// The first and the second half of the batch (views of its tensors, no copies).
+    pub fn halves(&self) -> [DeviceBatch; 2] {
+        let n = self.len();
+        let first = n / 2;
+        [(0, first), (first, n - first)].map(|(start, len)| DeviceBatch {
+            scans: self.scans.clone().narrow(0, start, len),
+            state: self.state.clone().narrow(0, start, len),
+            next_scans: self.next_scans.clone().narrow(0, start, len),
+            next_state: self.next_state.clone().narrow(0, start, len),
+            action_index: self.action_index.clone().narrow(0, start, len),
+            action: self.action.clone().narrow(0, start, len),
+            reward: self.reward.clone().narrow(0, start, len),
+            discount: self.discount.clone().narrow(0, start, len),
+            weight: self.weight.clone().narrow(0, start, len),
+            keys: self.keys[start..start + len].to_vec(),
+        })
+    }
+}

@@ -19,13 +19,13 @@
 //!
 //! The critic and actor steps are shared with TD3 (`td3.rs`).
 
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::dqn::UpdateOutput;
-use crate::optim::{adam, clip_global_norm, soft_update};
+use crate::optim::{adam, clip_global_norm, gradients_by_halves, map_halves, soft_update};
 use throng_shared::config::{Config, DdpgConfig};
 use throng_shared::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -51,7 +51,8 @@ pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetw
 /// A critic step toward the target `y` `[B, 1]`: the importance-weighted squared error
 /// mean(w · (y − Q(s, a))²), clipped, one Adam step. Returns the new critic and what the step
 /// reports: that loss, the mean Q(s, a) before the step, |y − Q| per transition (the new
-/// priorities) and the gradient norm before clipping.
+/// priorities) and the gradient norm before clipping. The gradients are computed on the batch's
+/// two halves at once ([`gradients_by_halves`]).
 pub fn critic_step(
     critic: CriticNetwork,
     optimizer: &mut ModuleOptimizer,
@@ -59,27 +60,34 @@ pub fn critic_step(
     batch: &DeviceBatch,
     y: Tensor<2>,
 ) -> (CriticNetwork, UpdateOutput) {
-    let q = critic.forward(
-        batch.scans.clone(),
-        batch.state.clone(),
-        batch.action.clone(),
-    );
-    let td = y - q.clone();
-    let loss = (td.clone().square() * batch.weight.clone()).mean();
-    let mut grads = GradientsParams::from_grads(loss.backward(), &critic);
+    let n = batch.len() as f64;
+    let (mut grads, loss, halves) = gradients_by_halves(&critic, batch, |critic, half, start| {
+        let q = critic.forward(half.scans.clone(), half.state.clone(), half.action.clone());
+        let td = y.clone().narrow(0, start, half.len()) - q.clone();
+        let loss = (td.clone().square() * half.weight.clone())
+            .sum()
+            .div_scalar(n);
+        (loss, (q.detach(), td.detach()))
+    });
     let grad_norm = clip_global_norm(&critic, &mut grads, config.grad_clip_norm);
     let critic = optimizer.step(config.critic_learning_rate, critic, grads);
+    let [(q1, td1), (q2, td2)] = halves;
     let step = UpdateOutput {
-        loss: loss.into_scalar::<f32>(),
-        mean_q: q.mean().into_scalar::<f32>(),
-        td_abs: td.abs().into_data().iter::<f32>().collect(),
+        loss,
+        mean_q: Tensor::cat(vec![q1, q2], 0).mean().into_scalar::<f32>(),
+        td_abs: Tensor::cat(vec![td1, td2], 0)
+            .abs()
+            .into_data()
+            .iter::<f32>()
+            .collect(),
         grad_norm: grad_norm as f32,
     };
     (critic, step)
 }
 
-/// An actor step: ascend Q(s, μ(s)), the loss −mean Q(s, μ(s)). The critic is a plain copy:
-/// the gradient reaches the action through its weights without computing its own gradients.
+/// An actor step: ascend Q(s, μ(s)), the loss −mean Q(s, μ(s)), on the batch's two halves at
+/// once. The critic is a plain copy: the gradient reaches the action through its weights
+/// without computing its own gradients.
 pub fn actor_step(
     actor: PolicyNetwork,
     optimizer: &mut ModuleOptimizer,
@@ -87,12 +95,13 @@ pub fn actor_step(
     critic: &CriticNetwork,
     batch: &DeviceBatch,
 ) -> PolicyNetwork {
-    let action = actor.forward(batch.scans.clone(), batch.state.clone());
-    let loss = -critic
-        .valid()
-        .forward(batch.scans.clone(), batch.state.clone(), action)
-        .mean();
-    let mut grads = GradientsParams::from_grads(loss.backward(), &actor);
+    let critic = critic.valid();
+    let n = batch.len() as f64;
+    let (mut grads, _, _) = gradients_by_halves(&actor, batch, |actor, half, _| {
+        let action = actor.forward(half.scans.clone(), half.state.clone());
+        let q = critic.forward(half.scans.clone(), half.state.clone(), action);
+        (q.sum().div_scalar(-n), ())
+    });
     clip_global_norm(&actor, &mut grads, config.grad_clip_norm);
     optimizer.step(config.actor_learning_rate, actor, grads)
 }
@@ -134,16 +143,18 @@ impl Ddpg {
     /// One update on `batch` (see the module docs). The loss reported is the critic's.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
-        // 2. y = R + γ^k Q'(s', μ'(s')).
-        let next_action = self
-            .actor_target
-            .forward(batch.next_scans.clone(), batch.next_state.clone());
-        let next_q = self.critic_target.forward(
-            batch.next_scans.clone(),
-            batch.next_state.clone(),
-            next_action,
-        );
-        let y = batch.reward.clone() + batch.discount.clone() * next_q;
+        // 2. y = R + γ^k Q'(s', μ'(s')), on the batch's halves at once.
+        let (actor_target, critic_target) = (&self.actor_target, &self.critic_target);
+        let y = map_halves(batch, |half, _| {
+            let next_action =
+                actor_target.forward(half.next_scans.clone(), half.next_state.clone());
+            let next_q = critic_target.forward(
+                half.next_scans.clone(),
+                half.next_state.clone(),
+                next_action,
+            );
+            half.reward.clone() + half.discount.clone() * next_q
+        });
 
         // 3. Critic step.
         let (critic, step) =
@@ -160,8 +171,10 @@ impl Ddpg {
         );
 
         // 5. Soft target updates.
-        self.actor_target = soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau);
-        self.critic_target = soft_update(self.critic_target.clone(), &self.critic.valid(), c.tau);
+        (self.actor_target, self.critic_target) = rayon::join(
+            || soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau),
+            || soft_update(self.critic_target.clone(), &self.critic.valid(), c.tau),
+        );
         self.updates += 1;
         step
     }

@@ -15,12 +15,12 @@
 //! 3. Adam instead of RMSProp, and the gradient clipped by its global norm.
 //! 4. Optional dueling heads (Wang 2016), inside the network.
 
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::optim::{adam, clip_global_norm, huber};
+use crate::optim::{adam, clip_global_norm, gradients_by_halves, huber};
 use throng_shared::config::{Config, DqnConfig};
 use throng_shared::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -81,34 +81,39 @@ impl Dqn {
         self.updates
     }
 
-    /// One update on `batch` (see the module docs).
+    /// One update on `batch` (see the module docs). Steps 2 and 3 run on the batch's two
+    /// halves at once ([`gradients_by_halves`]).
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
-        // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
-        let next_q_target = self
-            .target
-            .forward(batch.next_scans.clone(), batch.next_state.clone());
-        let next_q_online = c.double.then(|| {
-            self.online
-                .valid()
-                .forward(batch.next_scans.clone(), batch.next_state.clone())
-        });
-        let y = td_target(
-            batch.reward.clone(),
-            batch.discount.clone(),
-            next_q_target,
-            next_q_online,
-        );
+        let target = &self.target;
+        let online_next = c.double.then(|| self.online.valid());
+        let n = batch.len() as f64;
+        let (mut grads, loss, halves) =
+            gradients_by_halves(&self.online, batch, |online, half, _| {
+                // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
+                let next_q_target =
+                    target.forward(half.next_scans.clone(), half.next_state.clone());
+                let next_q_online = online_next
+                    .as_ref()
+                    .map(|online| online.forward(half.next_scans.clone(), half.next_state.clone()));
+                let y = td_target(
+                    half.reward.clone(),
+                    half.discount.clone(),
+                    next_q_target,
+                    next_q_online,
+                );
 
-        // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a).
-        let q = self
-            .online
-            .forward(batch.scans.clone(), batch.state.clone())
-            .gather(1, batch.action_index.clone()); // [B, 1]
-        let td = y - q.clone();
-        let loss = (huber(td.clone(), c.huber_delta) * batch.weight.clone()).mean();
-
-        let mut grads = GradientsParams::from_grads(loss.backward(), &self.online);
+                // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a) (this half's
+                //    share of the batch mean).
+                let q = online
+                    .forward(half.scans.clone(), half.state.clone())
+                    .gather(1, half.action_index.clone()); // [B/2, 1]
+                let td = y - q.clone();
+                let loss = (huber(td.clone(), c.huber_delta) * half.weight.clone())
+                    .sum()
+                    .div_scalar(n);
+                (loss, (q.detach(), td.detach()))
+            });
         let grad_norm = clip_global_norm(&self.online, &mut grads, c.grad_clip_norm);
         self.online = self
             .optimizer
@@ -119,10 +124,15 @@ impl Dqn {
         if self.updates.is_multiple_of(c.target_update_interval) {
             self.target = self.online.valid();
         }
+        let [(q1, td1), (q2, td2)] = halves;
         UpdateOutput {
-            loss: loss.into_scalar::<f32>(),
-            mean_q: q.mean().into_scalar::<f32>(),
-            td_abs: td.abs().into_data().iter::<f32>().collect(),
+            loss,
+            mean_q: Tensor::cat(vec![q1, q2], 0).mean().into_scalar::<f32>(),
+            td_abs: Tensor::cat(vec![td1, td2], 0)
+                .abs()
+                .into_data()
+                .iter::<f32>()
+                .collect(),
             grad_norm: grad_norm as f32,
         }
     }

@@ -82,6 +82,9 @@ enum Command {
 fn main() {
     keep_freed_buffers();
     throng_shared::logging::init("learner");
+    if let Err(e) = throng_learner::optim::start_compute_threads() {
+        tracing::warn!("compute threads not configured: {e}");
+    }
     if let Err(e) = run(Cli::parse()) {
         tracing::error!("{e:#}");
         eprintln!("learner: error: {e:#}");

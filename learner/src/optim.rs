@@ -1,14 +1,131 @@
-//! What both agents need around burn's optimiser: the training device, Adam, global
-//! gradient-norm clipping, the Huber loss, and soft target updates.
+//! What every agent needs around burn's optimiser: the training device, gradients computed on
+//! both cores, Adam, global gradient-norm clipping, the Huber loss, and soft target updates.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use throng_shared::config::Backend;
 
+use crate::batch::DeviceBatch;
+
+/// Makes this thread and burn's worker threads (rayon's global pool, built here) treat
+/// subnormal floats as zero. Adam's second moments of parameters whose gradients are (nearly)
+/// always zero decay geometrically into the subnormal range, where every multiplication takes
+/// about a hundred times longer on x86: in a real run Adam's `mul_scalar` was then 37 % of the
+/// learner's time (BENCHMARKS.md, Learner). Call it before anything touches burn; results stay
+/// a function of the seed (every thread flushes alike).
+pub fn start_compute_threads() -> Result<(), rayon::ThreadPoolBuildError> {
+    flush_subnormals_to_zero();
+    rayon::ThreadPoolBuilder::new()
+        .start_handler(|_| flush_subnormals_to_zero())
+        .build_global()
+}
+
+/// Sets this thread's flush-to-zero and denormals-are-zero modes (x86-64: MXCSR bits 15 and 6;
+/// aarch64: FPCR.FZ).
+fn flush_subnormals_to_zero() {
+    #[cfg(target_arch = "aarch64")]
+    // SAFETY: mrs/msr read and write this thread's floating-point control register only.
+    unsafe {
+        let mut fpcr: u64;
+        std::arch::asm!("mrs {}, fpcr", out(reg) fpcr, options(nomem, nostack));
+        fpcr |= 1 << 24;
+        std::arch::asm!("msr fpcr, {}", in(reg) fpcr, options(nomem, nostack));
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let mut csr: u32 = 0;
+        // SAFETY: stmxcsr/ldmxcsr read and write this thread's SSE control register only.
+        unsafe {
+            std::arch::asm!("stmxcsr [{}]", in(reg) &mut csr, options(nostack));
+            csr |= (1 << 15) | (1 << 6);
+            std::arch::asm!("ldmxcsr [{}]", in(reg) &csr, options(nostack, readonly));
+        }
+    }
+}
+
 /// The training device: `backend` with autodiff.
 pub fn training_device(backend: Backend) -> Device {
     throng_shared::network::device(backend).autodiff()
+}
+
+/// The gradients of a loss that sums over a batch, computed on the batch's two halves at once
+/// (one per core) and added: the whole batch's gradients, rounded the same way every time, in
+/// about half the time. burn's own threading splits each operation instead, and on layers this
+/// small waking the second thread for each of an update's hundreds of operations costs more
+/// than it saves (BENCHMARKS.md, Learner); the halves wake it once.
+///
+/// `loss(network, half, start)` returns the share of the loss of `half` (rows `start..` of
+/// `batch`): its sum divided by the whole batch's size, so the two shares add up to the loss.
+/// It also returns whatever else the caller needs of the half. Each half runs on its own leaf
+/// copy of `module` (the same parameter tensors, nothing copied), so burn records two graphs
+/// that do not share a node and can be differentiated side by side.
+///
+/// Returns the gradients, the loss, and the halves' extras in batch order.
+pub fn gradients_by_halves<M, R, F>(
+    module: &M,
+    batch: &DeviceBatch,
+    loss: F,
+) -> (GradientsParams, f32, [R; 2])
+where
+    M: Module + Sync,
+    R: Send,
+    F: Fn(&M, &DeviceBatch, usize) -> (Tensor<1>, R) + Sync,
+{
+    struct FreshLeaves;
+    impl ModuleMapper for FreshLeaves {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let (id, tensor, mapper) = param.consume();
+            Param::from_mapped_value(id, tensor.detach().require_grad(), mapper)
+        }
+    }
+    struct Add<'a> {
+        sum: &'a mut GradientsParams,
+        other: &'a mut GradientsParams,
+    }
+    impl ModuleVisitor for Add<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if let Some(b) = self.other.remove::<D>(param.id) {
+                let sum = match self.sum.remove::<D>(param.id) {
+                    Some(a) => a + b,
+                    None => b,
+                };
+                self.sum.register(param.id, sum);
+            }
+        }
+    }
+    let [first, second] = batch.halves();
+    let start = first.len();
+    let half = |rows: &DeviceBatch, start: usize| {
+        let network = module.clone().map(&mut FreshLeaves);
+        let (share, extra) = loss(&network, rows, start);
+        let value = share.clone().into_scalar::<f32>();
+        (
+            GradientsParams::from_grads(share.backward(), &network),
+            value,
+            extra,
+        )
+    };
+    let ((mut grads, a, first), (mut other, b, second)) =
+        rayon::join(|| half(&first, 0), || half(&second, start));
+    module.visit(&mut Add {
+        sum: &mut grads,
+        other: &mut other,
+    });
+    (grads, a + b, [first, second])
+}
+
+/// `f` on the batch's two halves at once (one per core), its `[rows, ·]` results joined in batch
+/// order: for what needs no gradients, such as the targets. `f(half, start)` sees rows
+/// `start..` of `batch`.
+pub fn map_halves<F>(batch: &DeviceBatch, f: F) -> Tensor<2>
+where
+    F: Fn(&DeviceBatch, usize) -> Tensor<2> + Sync,
+{
+    let [first, second] = batch.halves();
+    let start = first.len();
+    let (a, b) = rayon::join(|| f(&first, 0), || f(&second, start));
+    Tensor::cat(vec![a, b], 0)
 }
 
 /// Adam with burn's defaults except ε = 1e-8 (PyTorch's and the DQN literature's).

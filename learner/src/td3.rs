@@ -22,7 +22,7 @@ use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::ddpg::{actor_step, critic_step, mean_q_of_policy, new_critic, new_policy};
 use crate::dqn::UpdateOutput;
-use crate::optim::{adam, soft_update};
+use crate::optim::{adam, map_halves, soft_update};
 use throng_shared::config::{Config, DdpgConfig, Td3Config};
 use throng_shared::network::{CriticNetwork, PolicyNetwork, project_actions};
 use throng_shared::seed::{Rng, Stream, derive};
@@ -96,43 +96,34 @@ impl Td3 {
 
     /// One update on `batch` (see the module docs). The loss and Q reported are critic 1's.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
-        // 2. ã = project(μ'(s') + clip(ε, −c, c)).
-        let next_action = self
-            .actor_target
-            .forward(batch.next_scans.clone(), batch.next_state.clone());
-        let noise = self.smoothing_noise(&next_action);
-        let next_action = smoothed_target_action(next_action, noise, self.td3.noise_clip);
+        // 2. ã = project(μ'(s') + clip(ε, −c, c)), the noise drawn for the whole batch.
+        let noise = self.smoothing_noise(&batch.action);
+        let (actor_target, critic_targets) = (&self.actor_target, &self.critic_targets);
+        let clip = self.td3.noise_clip;
+        let y = map_halves(batch, |half, start| {
+            let next_action =
+                actor_target.forward(half.next_scans.clone(), half.next_state.clone());
+            let noise = noise.clone().narrow(0, start, half.len());
+            let next_action = smoothed_target_action(next_action, noise, clip);
 
-        // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)).
-        let [next_q1, next_q2] = self.critic_targets.each_ref().map(|target| {
-            target.forward(
-                batch.next_scans.clone(),
-                batch.next_state.clone(),
-                next_action.clone(),
-            )
+            // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)).
+            let [next_q1, next_q2] = critic_targets.each_ref().map(|target| {
+                target.forward(
+                    half.next_scans.clone(),
+                    half.next_state.clone(),
+                    next_action.clone(),
+                )
+            });
+            twin_target(half.reward.clone(), half.discount.clone(), next_q1, next_q2)
         });
-        let y = twin_target(
-            batch.reward.clone(),
-            batch.discount.clone(),
-            next_q1,
-            next_q2,
-        );
 
-        // 4. Both critics toward y.
+        // 4. Both critics toward y, side by side (one per core).
         let c = &self.config;
-        let (critic1, step) = critic_step(
-            self.critics[0].clone(),
-            &mut self.critic_optimizers[0],
-            c,
-            batch,
-            y.clone(),
-        );
-        let (critic2, _) = critic_step(
-            self.critics[1].clone(),
-            &mut self.critic_optimizers[1],
-            c,
-            batch,
-            y,
+        let [critic1, critic2] = self.critics.clone();
+        let [optimizer1, optimizer2] = &mut self.critic_optimizers;
+        let ((critic1, step), (critic2, _)) = rayon::join(
+            || critic_step(critic1, optimizer1, c, batch, y.clone()),
+            || critic_step(critic2, optimizer2, c, batch, y.clone()),
         );
         self.critics = [critic1, critic2];
         self.updates += 1;

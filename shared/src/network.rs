@@ -6,14 +6,15 @@
 //!
 //! A convolution here is written as `unfold` (im2col) followed by a `Linear` over each window,
 //! channels last (`[batch, positions, channels]`). It computes exactly what `Conv1d` does (a
-//! test checks it against burn's `Conv1d`), but burn 0.22's flex backend has no conv1d backward
-//! of its own and its generic fallback costs 6–7 forwards; unfold + matmul trains about twice
-//! as fast on these small networks (docs/burn-notes.md).
+//! test checks it and its gradients against burn's `Conv1d`), but burn 0.22's flex backend has no
+//! conv1d backward of its own and its generic fallback costs 6–7 forwards; unfold + one 2D
+//! matmul trains several times faster on these small networks (docs/burn-notes.md).
 
 use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, tanh};
+use burn::tensor::module::linear;
 
 use crate::config::{Algorithm, Backend, Config};
 use crate::seed::Rng;
@@ -126,12 +127,31 @@ impl ConvLayer {
     }
 
     /// `[batch, length, in_channels]` → `[batch, windows, out_channels]`.
+    ///
+    /// Each window is laid out tap-major (column j · in_channels + c), a contiguous run of the
+    /// input, so building the windows copies runs rather than transposing each window; the
+    /// weight keeps `Conv1d`'s order (row c · kernel + j) and its rows are reordered to match (a
+    /// copy of the small weight, not of the data). The windows are multiplied as one
+    /// `[batch · windows, kernel · in_channels]` matrix: left 3-dimensional, burn runs a separate
+    /// small product per batch row, forward and backward.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let [batch, _, channels] = x.dims();
-        let windows: Tensor<4> = x.unfold(1, self.kernel, self.stride); // [B, W, C, k]
+        let kernel = self.kernel;
+        let windows: Tensor<4> = x.unfold(1, kernel, self.stride); // [B, W, C, k]
         let positions = windows.dims()[1];
-        let columns = windows.reshape([batch, positions, channels * self.kernel]);
-        relu(self.linear.forward(columns))
+        let columns = windows
+            .swap_dims(2, 3)
+            .reshape([batch * positions, kernel * channels]);
+        let [_, outputs] = self.linear.weight.dims();
+        let weight = self
+            .linear
+            .weight
+            .val()
+            .reshape([channels, kernel, outputs])
+            .swap_dims(0, 1)
+            .reshape([kernel * channels, outputs]);
+        let bias = self.linear.bias.as_ref().map(Param::val);
+        relu(linear(columns, weight, bias)).reshape([batch, positions, outputs])
     }
 }
 
@@ -480,10 +500,21 @@ mod tests {
         .unwrap()
     }
 
+    fn values(t: Tensor<3>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn assert_close(a: &[f32], b: &[f32]) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() < 1e-4 * (1.0 + y.abs()), "{x} vs {y}");
+        }
+    }
+
     #[test]
-    fn unfold_linear_computes_what_conv1d_computes() {
-        let device = Device::flex();
-        let (batch, cin, cout, length, k, s) = (3, 3, 5, 40, 5, 2);
+    fn conv_layer_computes_and_differentiates_what_conv1d_does() {
+        let device = Device::flex().autodiff();
+        let (batch, cin, cout, length, k, s) = (3, 3, 5, 41, 5, 2);
         let layer = initialize(ConvLayer::new(cin, cout, k, s, &device), &mut Rng::new(1));
         // Copy the layer's weights into a Conv1d: conv[o, c, j] = linear[c * k + j, o].
         let weight = layer
@@ -493,20 +524,13 @@ mod tests {
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();
-        let bias = layer
-            .linear
-            .bias
-            .as_ref()
-            .unwrap()
-            .val()
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
+        let bias = layer.linear.bias.as_ref().unwrap().val();
+        let conv_index = |o: usize, c: usize, j: usize| (o * cin + c) * k + j;
         let mut conv_weight = vec![0.0f32; cout * cin * k];
         for o in 0..cout {
             for c in 0..cin {
                 for j in 0..k {
-                    conv_weight[(o * cin + c) * k + j] = weight[(c * k + j) * cout + o];
+                    conv_weight[conv_index(o, c, j)] = weight[(c * k + j) * cout + o];
                 }
             }
         }
@@ -515,32 +539,60 @@ mod tests {
             TensorData::new(conv_weight, [cout, cin, k]),
             &device,
         ));
-        conv.bias = Some(Param::from_tensor(Tensor::from_data(
-            TensorData::new(bias, [cout]),
-            &device,
-        )));
+        conv.bias = Some(Param::from_tensor(bias.detach().require_grad()));
         let mut rng = Rng::new(2);
-        let input: Vec<f32> = (0..batch * length * cin)
-            .map(|_| rng.range(-1.0, 1.0) as f32)
-            .collect();
+        let mut random =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.range(-1.0, 1.0) as f32).collect() };
+        let input = random(batch * length * cin);
+        let windows = (length - k) / s + 1;
+        let upstream = Tensor::<3>::from_data(
+            TensorData::new(random(batch * windows * cout), [batch, windows, cout]),
+            &device,
+        );
         // Ours is channels last [B, L, C]; Conv1d's is channels first [B, C, L].
-        let ours = layer.forward(Tensor::from_data(
+        let x_ours = Tensor::<3>::from_data(
             TensorData::new(input.clone(), [batch, length, cin]),
             &device,
-        ));
-        let theirs = relu(
-            conv.forward(
-                Tensor::<3>::from_data(TensorData::new(input, [batch, length, cin]), &device)
-                    .swap_dims(1, 2),
-            ),
         )
-        .swap_dims(1, 2);
+        .require_grad();
+        let x_theirs = x_ours.clone().detach().require_grad();
+        let ours = layer.forward(x_ours.clone());
+        let theirs = relu(conv.forward(x_theirs.clone().swap_dims(1, 2))).swap_dims(1, 2);
         assert_eq!(ours.dims(), theirs.dims());
-        let a = ours.into_data().try_to_vec::<f32>().unwrap();
-        let b = theirs.into_data().try_to_vec::<f32>().unwrap();
-        for (x, y) in a.iter().zip(&b) {
-            assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+        assert_close(&values(ours.clone()), &values(theirs.clone()));
+
+        // The gradients of Σ upstream · output, for the input, the weights and the bias.
+        let g_ours = (ours * upstream.clone()).sum().backward();
+        let g_theirs = (theirs * upstream).sum().backward();
+        let grad = |t: &Tensor<3>, g| values(t.grad(g).unwrap());
+        assert_close(&grad(&x_ours, &g_ours), &grad(&x_theirs, &g_theirs));
+        let w_ours = layer.linear.weight.val().grad(&g_ours).unwrap();
+        let w_ours = w_ours.into_data().try_to_vec::<f32>().unwrap();
+        let w_theirs = values(conv.weight.val().grad(&g_theirs).unwrap());
+        for o in 0..cout {
+            for c in 0..cin {
+                for j in 0..k {
+                    let (x, y) = (
+                        w_ours[(c * k + j) * cout + o],
+                        w_theirs[conv_index(o, c, j)],
+                    );
+                    assert!((x - y).abs() < 1e-4 * (1.0 + y.abs()), "{x} vs {y}");
+                }
+            }
         }
+        let b_ours = layer
+            .linear
+            .bias
+            .as_ref()
+            .unwrap()
+            .val()
+            .grad(&g_ours)
+            .unwrap();
+        let b_theirs = conv.bias.as_ref().unwrap().val().grad(&g_theirs).unwrap();
+        assert_close(
+            &b_ours.into_data().try_to_vec::<f32>().unwrap(),
+            &b_theirs.into_data().try_to_vec::<f32>().unwrap(),
+        );
     }
 
     #[test]
