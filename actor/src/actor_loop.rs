@@ -260,7 +260,7 @@ pub struct Actor {
 impl Actor {
     /// An actor of the run; its environments are reset to their first episodes.
     pub fn new(config: &Config, identity: ActorIdentity, run_dir: RunDir) -> Self {
-        let device = device(throng_shared::config::Backend::Flex);
+        let device = device(config.learner.backend);
         let network = LearnedNetwork::new(config, &device);
         let k = config.actor.envs;
         let mut actor = Self {
@@ -605,6 +605,7 @@ impl Actor {
             version = self.version,
             epsilon_first_env = self.epsilon(0),
             envs = self.envs.len(),
+            backend = ?self.config.learner.backend,
             "acting"
         );
 

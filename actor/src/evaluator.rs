@@ -120,7 +120,7 @@ pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
         .publisher_builder()
         .create()
         .context("publishing evaluations")?;
-    let device = device(throng_shared::config::Backend::Flex);
+    let device = device(config.learner.backend);
     let mut policy = LearnedPolicy::new(LearnedNetwork::new(config, &device), config, device);
     let layout = policy.network_mut().layout_id();
     let interval = config.learner.eval_interval.max(1);

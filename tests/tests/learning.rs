@@ -119,3 +119,34 @@ fn ddpg_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
 fn td3_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
     learns_on_every_seed("td3", 240);
 }
+
+#[test]
+fn a_lockstep_run_trains_and_acts_on_the_ndarray_backend() {
+    // `learner.backend` is honoured by the learner, the actors and the evaluation alike.
+    let toml = format!(
+        "{}\n[lockstep]\nsteps_per_round = 200\nupdates_per_round = 8\nrounds = 3\n",
+        SMALL
+            .replace("min_size = 200", "min_size = 150")
+            .replace("[learner]\n", "[learner]\nbackend = \"ndarray\"\n")
+    );
+    let run = TestRun::new("learn-ndarray", &toml);
+    let mut sup = run.spawn(
+        "supervisor",
+        &["run", "--actors", "1", "--lockstep", "--seed", "1"],
+        "supervisor",
+    );
+    let status = sup.wait(Duration::from_secs(600));
+    assert!(status.success(), "training failed:\n{}", sup.log_text());
+    let updates = run
+        .metrics()
+        .iter()
+        .filter(|r| r["kind"] == "learner")
+        .filter_map(|r| r["updates"].as_u64())
+        .max();
+    assert_eq!(updates, Some(24), "3 rounds of 8 updates");
+    let actor_log = std::fs::read_to_string(run.run_dir().join("logs").join("actor-0.log"))
+        .expect("the actor's log");
+    assert!(actor_log.contains("backend=Ndarray"), "{actor_log}");
+    let learned = evaluate(&run, run.run_dir().to_str().expect("utf-8 path"));
+    assert_eq!(learned["episodes"].as_u64(), Some(50), "{learned}");
+}
