@@ -71,17 +71,7 @@ pub fn critic_step(
     });
     let grad_norm = clip_global_norm(&critic, &mut grads, config.grad_clip_norm);
     let critic = optimizer.step(config.critic_learning_rate, critic, grads);
-    let [(q1, td1), (q2, td2)] = halves;
-    let step = UpdateOutput {
-        loss,
-        mean_q: Tensor::cat(vec![q1, q2], 0).mean().into_scalar::<f32>(),
-        td_abs: Tensor::cat(vec![td1, td2], 0)
-            .abs()
-            .into_data()
-            .iter::<f32>()
-            .collect(),
-        grad_norm: grad_norm as f32,
-    };
+    let step = UpdateOutput::from_halves(loss, grad_norm, halves);
     (critic, step)
 }
 

@@ -38,6 +38,24 @@ pub struct UpdateOutput {
     pub grad_norm: f32,
 }
 
+impl UpdateOutput {
+    /// What an update reports, from its loss, its gradient norm and the Q(s, a) and y − Q of
+    /// the batch's two halves (`[B/2, 1]` each, in batch order).
+    pub fn from_halves(loss: f32, grad_norm: f64, halves: [(Tensor<2>, Tensor<2>); 2]) -> Self {
+        let [(q1, td1), (q2, td2)] = halves;
+        Self {
+            loss,
+            mean_q: Tensor::cat(vec![q1, q2], 0).mean().into_scalar::<f32>(),
+            td_abs: Tensor::cat(vec![td1, td2], 0)
+                .abs()
+                .into_data()
+                .iter::<f32>()
+                .collect(),
+            grad_norm: grad_norm as f32,
+        }
+    }
+}
+
 /// The TD target y = R + γ^k · Q̂(s', a*), a* = argmax_a Q(s', a) when the online network's
 /// values `next_q_online` are given (double DQN), else the target's own argmax. All `[B, ·]`.
 pub fn td_target(
@@ -124,17 +142,7 @@ impl Dqn {
         if self.updates.is_multiple_of(c.target_update_interval) {
             self.target = self.online.valid();
         }
-        let [(q1, td1), (q2, td2)] = halves;
-        UpdateOutput {
-            loss,
-            mean_q: Tensor::cat(vec![q1, q2], 0).mean().into_scalar::<f32>(),
-            td_abs: Tensor::cat(vec![td1, td2], 0)
-                .abs()
-                .into_data()
-                .iter::<f32>()
-                .collect(),
-            grad_norm: grad_norm as f32,
-        }
+        UpdateOutput::from_halves(loss, grad_norm, halves)
     }
 
     /// The network the actors act with (a plain copy of the online network).

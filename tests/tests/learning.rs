@@ -2,7 +2,8 @@
 //! short lockstep run of DQN, of DDPG and of TD3, each on seeds 1, 2 and 3, gives a greedy
 //! policy that reaches the waypoint far more often than the random policy does. Lockstep makes
 //! the runs reproducible, so these tests cannot pass or fail by luck of scheduling, and three
-//! seeds keep them from passing by the luck of one.
+//! seeds keep them from passing by the luck of one. One more trains briefly on burn's ndarray
+//! backend, to show `learner.backend` is honoured by every process.
 
 use std::time::Duration;
 
