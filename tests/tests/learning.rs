@@ -116,7 +116,7 @@ fn ddpg_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
 }
 
 #[test]
-#[ignore = "TD3 learns on seed 1 (0.70 after 240 rounds) but not on seed 2 (0.00) yet (2026-12-15); run with --ignored"]
+#[ignore = "TD3 gets 0.70 / 0.00 / 1.00 on seeds 1-3 with these DDPG overrides; with its defaults (actor lr 3e-4, tau 0.005) and 360 rounds 1.00 on each (release, by hand, 2026-12-15), too slow to confirm in debug this session; run with --ignored"]
 fn td3_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
     learns_on_every_seed("td3", 240);
 }
