@@ -1,4 +1,4 @@
-# Sourced by launch.sh and scaling.sh: go to the repository root and build the release
+# Sourced by launch.sh, scaling.sh and results.sh: go to the repository root and build the release
 # binaries (only what changed; the first build of burn takes about 12 minutes on 2 cores).
 # `tool` names the calling script in messages.
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -1,4 +1,5 @@
-//! Pedestrians moving by the Helbing–Molnár (1995) social force model.
+//! Pedestrians moving by the Helbing–Molnár (1995) social force model, or by ORCA (`orca.rs`,
+//! with `crowd.model = "orca"`).
 //!
 //! Each pedestrian α relaxes toward its desired velocity v⁰_α e_α with time constant τ, is
 //! repelled by every other body β (pedestrians, and the robot when they can see it) through the
@@ -16,9 +17,13 @@
 //! 3. Walls are also hard constraints: a pedestrian pushed within its radius of a segment is put
 //!    back on the surface and loses the velocity component into it (the potential alone keeps
 //!    them off walls at our speeds; the constraint makes it a guarantee).
+//!
+//! With ORCA the walls are the same hard constraint, and so is contact between pedestrians:
+//! overlapping discs are pushed apart after each step (see [`Crowd::step`]).
 
 use crate::geometry::{StaticMap, Vec2};
-use throng_shared::config::PedestrianConfig;
+use crate::orca::{Neighbour, Orca};
+use throng_shared::config::{CrowdConfig, CrowdModel, PedestrianConfig};
 
 /// Another body the pedestrians react to (the robot, when visible).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,9 +47,14 @@ pub struct Crowd {
     pub goal: Vec<Vec2>,
     /// Desired speeds v⁰.
     pub desired_speed: Vec<f64>,
-    force: Vec<Vec2>,
+    /// Velocities at the end of the step being computed.
+    next_velocity: Vec<Vec2>,
     near: Vec<u32>,
+    model: CrowdModel,
     params: ForceParams,
+    orca: Orca,
+    /// ORCA's view of the pedestrians and the robot.
+    bodies: Vec<Neighbour>,
 }
 
 /// The model's constants, pre-computed from the configuration.
@@ -65,15 +75,18 @@ struct ForceParams {
 }
 
 impl Crowd {
-    /// An empty crowd with the model of `config`.
-    pub fn new(config: &PedestrianConfig) -> Self {
+    /// An empty crowd moving by `crowd.model`, with the pedestrians of `config`.
+    pub fn new(config: &PedestrianConfig, crowd: &CrowdConfig) -> Self {
         Self {
             position: Vec::new(),
             velocity: Vec::new(),
             goal: Vec::new(),
             desired_speed: Vec::new(),
-            force: Vec::new(),
+            next_velocity: Vec::new(),
             near: Vec::new(),
+            model: crowd.model,
+            orca: Orca::new(&crowd.orca),
+            bodies: Vec::new(),
             params: ForceParams {
                 radius: config.radius,
                 tau: config.tau,
@@ -123,12 +136,72 @@ impl Crowd {
     }
 
     /// Advances every pedestrian by `dt`, reacting to each other, to `robot` (if given) and to
-    /// the walls of `map`. All forces are computed from the state at the start of the step.
+    /// the walls of `map`. Every new velocity is computed from the state at the start of the
+    /// step.
     pub fn step(&mut self, dt: f64, robot: Option<Body>, map: &StaticMap) {
+        self.next_velocity.clear();
+        match self.model {
+            CrowdModel::SocialForce => self.social_force_velocities(dt, robot, map),
+            CrowdModel::Orca => self.orca_velocities(dt, robot, map),
+        }
+        for a in 0..self.len() {
+            self.velocity[a] = self.next_velocity[a];
+            self.position[a] += self.velocity[a] * dt;
+        }
+        if self.model == CrowdModel::Orca {
+            self.separate_overlaps();
+        }
+        // Hard wall constraint (see the module docs).
+        let radius = self.params.radius;
+        for a in 0..self.len() {
+            map.near(self.position[a], radius, &mut self.near);
+            for &i in &self.near {
+                let q = map.segments()[i as usize].closest_point(self.position[a]);
+                let d_vec = self.position[a] - q;
+                let d = d_vec.norm();
+                if d < radius && d > 1e-12 {
+                    let normal = d_vec / d;
+                    self.position[a] = q + normal * radius;
+                    let into = self.velocity[a].dot(&normal);
+                    if into < 0.0 {
+                        self.velocity[a] -= normal * into;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Pushes overlapping pedestrians apart, each by half the overlap along the line between
+    /// them, in up to [`SEPARATION_PASSES`] sweeps. ORCA's velocities avoid contact whenever
+    /// its linear program is feasible; in a jam its fallback only keeps the violation least
+    /// (overlaps of up to 1 cm were seen among 20 people crossing a circle).
+    fn separate_overlaps(&mut self) {
+        let contact = 2.0 * self.params.radius;
+        for _ in 0..SEPARATION_PASSES {
+            let mut moved = false;
+            for a in 0..self.len() {
+                for b in a + 1..self.len() {
+                    let d_vec = self.position[a] - self.position[b];
+                    let d = d_vec.norm();
+                    if d < contact && d > 1e-12 {
+                        // A micrometre beyond contact, so a jam's sweeps settle.
+                        let push = d_vec * ((contact + 1e-6 - d) / (2.0 * d));
+                        self.position[a] += push;
+                        self.position[b] -= push;
+                        moved = true;
+                    }
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+    }
+
+    /// The social force model's velocities after `dt`, into `next_velocity`.
+    fn social_force_velocities(&mut self, dt: f64, robot: Option<Body>, map: &StaticMap) {
         let p = self.params;
-        let n = self.len();
-        self.force.clear();
-        for a in 0..n {
+        for a in 0..self.len() {
             let pos = self.position[a];
             let vel = self.velocity[a];
             let to_goal = self.goal[a] - pos;
@@ -140,7 +213,7 @@ impl Crowd {
             };
             let mut f = (e * self.desired_speed[a] - vel) / p.tau;
 
-            for b in 0..n {
+            for b in 0..self.len() {
                 if b != a {
                     f += p.repulsion(pos, e, self.position[b], self.velocity[b], 2.0 * p.radius);
                 }
@@ -158,37 +231,51 @@ impl Crowd {
                     f += d_vec * (p.u0_over_r * (-d / p.wall_range).exp() / d);
                 }
             }
-            self.force.push(f);
-        }
-
-        for a in 0..n {
-            let mut v = self.velocity[a] + self.force[a] * dt;
+            let mut v = vel + f * dt;
             let cap = p.max_speed_factor * self.desired_speed[a];
             let speed = v.norm();
             if speed > cap {
                 v *= cap / speed;
             }
-            let mut pos = self.position[a] + v * dt;
-            // Hard wall constraint (see the module docs).
-            map.near(pos, p.radius, &mut self.near);
-            for &i in &self.near {
-                let q = map.segments()[i as usize].closest_point(pos);
-                let d_vec = pos - q;
-                let d = d_vec.norm();
-                if d < p.radius && d > 1e-12 {
-                    let normal = d_vec / d;
-                    pos = q + normal * p.radius;
-                    let into = v.dot(&normal);
-                    if into < 0.0 {
-                        v -= normal * into;
-                    }
-                }
-            }
-            self.position[a] = pos;
-            self.velocity[a] = v;
+            self.next_velocity.push(v);
+        }
+    }
+
+    /// ORCA's velocities, into `next_velocity`: the robot, when visible, is one more body to
+    /// avoid (the pedestrians take half the responsibility, as with each other).
+    fn orca_velocities(&mut self, dt: f64, robot: Option<Body>, map: &StaticMap) {
+        self.bodies.clear();
+        for a in 0..self.len() {
+            self.bodies.push(Neighbour {
+                position: self.position[a],
+                velocity: self.velocity[a],
+                radius: self.params.radius,
+            });
+        }
+        if let Some(body) = robot {
+            self.bodies.push(Neighbour {
+                position: body.position,
+                velocity: body.velocity,
+                radius: body.radius,
+            });
+        }
+        for a in 0..self.len() {
+            let v = self.orca.velocity(
+                self.bodies[a],
+                a,
+                &self.bodies,
+                self.goal[a],
+                self.desired_speed[a],
+                dt,
+                map,
+            );
+            self.next_velocity.push(v);
         }
     }
 }
+
+/// Sweeps of [`Crowd::separate_overlaps`] per step.
+const SEPARATION_PASSES: usize = 16;
 
 impl ForceParams {
     /// The force on a pedestrian at `pos` with desired direction `e` from a body at `other`
@@ -242,7 +329,7 @@ mod tests {
     #[test]
     fn a_lone_pedestrian_relaxes_to_its_desired_speed_with_time_constant_tau() {
         let cfg = config();
-        let mut crowd = Crowd::new(&cfg);
+        let mut crowd = Crowd::new(&cfg, &Config::default().crowd);
         crowd.push(Vec2::new(0.0, 0.0), Vec2::new(1000.0, 0.0), 1.34);
         let dt = 0.001;
         let map = StaticMap::new(Vec::new());
@@ -267,7 +354,7 @@ mod tests {
     fn two_pedestrians_walking_head_on_in_a_corridor_pass_without_contact() {
         let cfg = config();
         let map = corridor(3.0);
-        let mut crowd = Crowd::new(&cfg);
+        let mut crowd = Crowd::new(&cfg, &Config::default().crowd);
         crowd.push(Vec2::new(-6.0, 0.05), Vec2::new(20.0, 0.05), 1.3);
         crowd.push(Vec2::new(6.0, -0.05), Vec2::new(-20.0, -0.05), 1.3);
         let mut min_gap = f64::INFINITY;
@@ -285,7 +372,7 @@ mod tests {
     fn a_pedestrian_overtakes_the_slow_visible_robot_without_contact() {
         let cfg = config();
         let map = corridor(4.0);
-        let mut crowd = Crowd::new(&cfg);
+        let mut crowd = Crowd::new(&cfg, &Config::default().crowd);
         // Slightly off the robot's line: exactly behind it, symmetry leaves no side to pass on.
         crowd.push(Vec2::new(-5.0, 0.1), Vec2::new(40.0, 0.1), 1.5);
         let robot_radius = 0.3;
@@ -312,12 +399,102 @@ mod tests {
     fn walls_push_and_hold_pedestrians_back() {
         let cfg = config();
         let map = corridor(2.0);
-        let mut crowd = Crowd::new(&cfg);
+        let mut crowd = Crowd::new(&cfg, &Config::default().crowd);
         // Aimed at the wall.
         crowd.push(Vec2::new(0.0, 0.0), Vec2::new(0.0, 100.0), 1.8);
         for _ in 0..400 {
             crowd.step(0.05, None, &map);
             assert!(crowd.position[0].y <= 1.0 - cfg.radius + 1e-9);
         }
+    }
+
+    fn orca_crowd() -> Crowd {
+        let mut crowd = Config::default().crowd;
+        crowd.model = CrowdModel::Orca;
+        Crowd::new(&config(), &crowd)
+    }
+
+    /// The smallest edge-to-edge gap between any two pedestrians.
+    fn min_pair_gap(crowd: &Crowd) -> f64 {
+        let mut gap = f64::INFINITY;
+        for a in 0..crowd.len() {
+            for b in a + 1..crowd.len() {
+                let d = (crowd.position[a] - crowd.position[b]).norm();
+                gap = gap.min(d - 2.0 * crowd.radius());
+            }
+        }
+        gap
+    }
+
+    #[test]
+    fn orca_pedestrians_never_overlap_in_random_circle_crossings() {
+        // CrowdNav's hardest case for reciprocal avoidance: everyone crossing the centre of a
+        // circle at once, at 5, 10 and 20 people, from jittered starts to jittered goals, for
+        // 80 s each.
+        let map = StaticMap::new(Vec::new());
+        for seed in 0..20u64 {
+            let mut rng = throng_shared::seed::Rng::new(seed);
+            let people = [5, 10, 20][seed as usize % 3];
+            let mut crowd = orca_crowd();
+            for i in 0..people {
+                let angle =
+                    std::f64::consts::TAU * (i as f64 + 0.3 * rng.uniform()) / people as f64;
+                let (sin, cos) = angle.sin_cos();
+                let jitter = Vec2::new(rng.range(-0.2, 0.2), rng.range(-0.2, 0.2));
+                let start = Vec2::new(4.0 * cos, 4.0 * sin);
+                crowd.push(start, -start + jitter, 1.0);
+            }
+            assert!(
+                min_pair_gap(&crowd) > 0.0,
+                "seed {seed}: overlapping starts"
+            );
+            for step in 0..1600 {
+                crowd.step(0.05, None, &map);
+                let gap = min_pair_gap(&crowd);
+                assert!(
+                    gap >= -1e-9,
+                    "seed {seed}, step {step}: overlap of {:.2e} m",
+                    -gap
+                );
+                for v in &crowd.velocity {
+                    assert!(v.norm() <= 1.0 + 1e-9, "faster than the preferred speed");
+                }
+            }
+            // CrowdNav's five get across; ten or twenty, all aiming at the centre, can jam there
+            // and circle slowly for a minute or more (ORCA's known reciprocal deadlock: the
+            // RVO2 library does the same).
+            for a in 0..crowd.len() {
+                if people > 5 {
+                    break;
+                }
+                let left = (crowd.goal[a] - crowd.position[a]).norm();
+                assert!(
+                    left < 0.5,
+                    "seed {seed}: pedestrian {a} is {left:.2} m short"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn orca_pedestrians_pass_the_visible_robot_and_keep_off_the_walls() {
+        let map = corridor(3.0);
+        let mut crowd = orca_crowd();
+        crowd.push(Vec2::new(-5.0, 0.05), Vec2::new(40.0, 0.05), 1.0);
+        let mut robot = Body {
+            position: Vec2::new(0.0, 0.0),
+            velocity: Vec2::new(-0.3, 0.0),
+            radius: 0.3,
+        };
+        let mut min_gap = f64::INFINITY;
+        for _ in 0..600 {
+            crowd.step(0.05, Some(robot), &map);
+            robot.position += robot.velocity * 0.05;
+            let gap = (crowd.position[0] - robot.position).norm() - 0.6;
+            min_gap = min_gap.min(gap);
+            assert!(crowd.position[0].y.abs() <= 1.5 - crowd.radius() + 1e-9);
+        }
+        assert!(min_gap > 0.0, "contact: min gap {min_gap}");
+        assert!(crowd.position[0].x > robot.position.x + 2.0, "did not pass");
     }
 }

@@ -31,6 +31,28 @@ impl StepResult {
     }
 }
 
+/// CrowdNav's discomfort distance (edge to edge): its "frequency of being in danger" counts
+/// the steps closer than this.
+pub const DANGER_DISTANCE: f64 = 0.2;
+
+impl EpisodeSummary {
+    /// The statistics of an episode that starts with `min_gap` to the nearest of
+    /// `pedestrians` people.
+    fn start(min_gap: f64, pedestrians: u32) -> Self {
+        Self {
+            steps: 0,
+            total_reward: 0.0,
+            path_length: 0.0,
+            min_gap,
+            discomfort_steps: 0,
+            danger_steps: 0,
+            danger_gap_sum: 0.0,
+            outcome: None,
+            pedestrians,
+        }
+    }
+}
+
 /// Statistics of the current (or just finished) episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeSummary {
@@ -44,6 +66,10 @@ pub struct EpisodeSummary {
     pub min_gap: f64,
     /// Steps with a person within the discomfort distance.
     pub discomfort_steps: u32,
+    /// Steps with a person within CrowdNav's discomfort distance, [`DANGER_DISTANCE`].
+    pub danger_steps: u32,
+    /// The sum over those steps of the smallest gap.
+    pub danger_gap_sum: f64,
     /// The ending, once there is one.
     pub outcome: Option<Outcome>,
     /// Pedestrians in the episode.
@@ -87,7 +113,7 @@ impl Env {
             substeps: config.pedestrians.substeps,
             max_steps,
             robot_visible: config.scenario.robot_visible,
-            crowd: Crowd::new(&config.pedestrians),
+            crowd: Crowd::new(&config.pedestrians, &config.crowd),
             robot: Robot::new(&config.robot, Vec2::zeros(), 0.0),
             goal: Vec2::zeros(),
             laser: Laser::new(&config.laser),
@@ -104,15 +130,7 @@ impl Env {
             discs: Vec::with_capacity(pedestrians + 1),
             near: Vec::new(),
             distance: 0.0,
-            summary: EpisodeSummary {
-                steps: 0,
-                total_reward: 0.0,
-                path_length: 0.0,
-                min_gap: f64::INFINITY,
-                discomfort_steps: 0,
-                outcome: None,
-                pedestrians: 0,
-            },
+            summary: EpisodeSummary::start(f64::INFINITY, 0),
             episode,
             scenario,
         }
@@ -133,15 +151,7 @@ impl Env {
         self.robot.place(layout.start, layout.heading);
         self.goal = layout.goal;
         self.distance = (self.goal - self.robot.position).norm();
-        self.summary = EpisodeSummary {
-            steps: 0,
-            total_reward: 0.0,
-            path_length: 0.0,
-            min_gap: self.min_gap(),
-            discomfort_steps: 0,
-            outcome: None,
-            pedestrians: self.crowd.len() as u32,
-        };
+        self.summary = EpisodeSummary::start(self.min_gap(), self.crowd.len() as u32);
         self.scan_into_newest_frame();
         let newest = self.observation.scans[FRAMES - 1];
         let id = self.observation.scan_ids[FRAMES - 1];
@@ -206,6 +216,10 @@ impl Env {
         s.min_gap = s.min_gap.min(min_gap);
         if min_gap < self.reward.discomfort_distance {
             s.discomfort_steps += 1;
+        }
+        if min_gap < DANGER_DISTANCE {
+            s.danger_steps += 1;
+            s.danger_gap_sum += min_gap;
         }
         s.outcome = outcome;
 

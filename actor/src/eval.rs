@@ -1,8 +1,9 @@
 //! Evaluation: a policy on N seeded episodes of a scenario, summarised in one table.
 //!
 //! The metrics are CrowdNav's (success, collision and timeout rates, time to goal, discomfort
-//! frequency, minimum gap, path length) and the thesis's (mean return), with person collisions
-//! split into robot-at-fault and struck-from-behind. Episode i is seeded by (seed, i) alone and
+//! frequency within 0.2 m and the mean gap then, minimum gap, path length), ours (discomfort
+//! within the reward's discomfort distance) and the thesis's (mean return), with person
+//! collisions split into robot-at-fault and struck-from-behind. Episode i is seeded by (seed, i) alone and
 //! results are gathered by index, so the table does not depend on how many threads ran it.
 
 use std::sync::Mutex;
@@ -13,7 +14,7 @@ use serde::Serialize;
 use crate::env::Env;
 use crate::policy::Policy;
 use throng_shared::config::Config;
-use throng_shared::seed::{Stream, derive};
+use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::wire::Outcome;
 
 /// One evaluated episode.
@@ -31,6 +32,10 @@ pub struct EpisodeResult {
     pub min_gap: f64,
     /// Steps with a person inside the discomfort distance.
     pub discomfort_steps: u32,
+    /// Steps with a person inside CrowdNav's discomfort distance (0.2 m).
+    pub danger_steps: u32,
+    /// The sum over those steps of the smallest gap.
+    pub danger_gap_sum: f64,
     /// Steps.
     pub steps: u32,
 }
@@ -44,14 +49,22 @@ pub struct EvalSummary {
     pub scenario: String,
     /// Pedestrians per episode.
     pub pedestrians: usize,
+    /// How they move ("social_force" or "orca").
+    pub crowd: String,
+    /// Whether they see the robot.
+    pub robot_visible: bool,
     /// Episodes.
     pub episodes: usize,
     /// The evaluation seed.
     pub seed: u64,
     /// Share that reached the waypoint.
     pub success_rate: f64,
+    /// Its 95 % confidence interval (Wilson).
+    pub success_rate_ci95: [f64; 2],
     /// Share that ended in a collision with a person (both kinds).
     pub person_collision_rate: f64,
+    /// Its 95 % confidence interval (Wilson).
+    pub person_collision_rate_ci95: [f64; 2],
     /// … of which the robot ran into the person.
     pub robot_at_fault_rate: f64,
     /// … of which a person walked into a still or retreating robot.
@@ -60,12 +73,21 @@ pub struct EvalSummary {
     pub wall_collision_rate: f64,
     /// Share that ran out of time.
     pub timeout_rate: f64,
+    /// Its 95 % confidence interval (Wilson).
+    pub timeout_rate_ci95: [f64; 2],
     /// Mean seconds to the waypoint, over successes.
     pub mean_time_to_goal: Option<f64>,
+    /// Its 95 % confidence interval (percentile bootstrap over the successes).
+    pub mean_time_to_goal_ci95: Option<[f64; 2]>,
     /// Mean undiscounted return.
     pub mean_return: f64,
     /// Share of all steps with a person's edge within the discomfort distance.
     pub discomfort_frequency: f64,
+    /// CrowdNav's discomfort: the share of all steps with a person's edge within 0.2 m.
+    pub danger_frequency: f64,
+    /// CrowdNav's "average min separate distance in danger": the mean smallest gap over
+    /// those steps.
+    pub mean_gap_in_danger: Option<f64>,
     /// Mean over episodes (with people) of the smallest edge gap to a person.
     pub mean_min_gap: Option<f64>,
     /// Mean path length over successes.
@@ -82,15 +104,24 @@ pub fn run_episode(env: &mut Env, policy: &mut Policy, seed: u64) -> EpisodeResu
             break outcome;
         }
     };
-    let s = env.summary();
-    EpisodeResult {
-        outcome,
-        duration: f64::from(s.steps) * env.step_time(),
-        total_reward: s.total_reward,
-        path_length: s.path_length,
-        min_gap: s.min_gap,
-        discomfort_steps: s.discomfort_steps,
-        steps: s.steps,
+    EpisodeResult::of(env, outcome)
+}
+
+impl EpisodeResult {
+    /// The result of the episode `env` just ended with `outcome`.
+    pub fn of(env: &Env, outcome: Outcome) -> Self {
+        let s = env.summary();
+        EpisodeResult {
+            outcome,
+            duration: f64::from(s.steps) * env.step_time(),
+            total_reward: s.total_reward,
+            path_length: s.path_length,
+            min_gap: s.min_gap,
+            discomfort_steps: s.discomfort_steps,
+            danger_steps: s.danger_steps,
+            danger_gap_sum: s.danger_gap_sum,
+            steps: s.steps,
+        }
     }
 }
 
@@ -148,8 +179,9 @@ pub fn summarize(
     seed: u64,
 ) -> EvalSummary {
     let n = results.len().max(1) as f64;
-    let rate =
-        |f: &dyn Fn(Outcome) -> bool| results.iter().filter(|r| f(r.outcome)).count() as f64 / n;
+    let count = |f: &dyn Fn(Outcome) -> bool| results.iter().filter(|r| f(r.outcome)).count();
+    let rate = |f: &dyn Fn(Outcome) -> bool| count(f) as f64 / n;
+    let interval = |f: &dyn Fn(Outcome) -> bool| wilson_interval(count(f), results.len());
     let mean = |values: Vec<f64>| {
         (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
     };
@@ -158,25 +190,39 @@ pub fn summarize(
         .filter(|r| r.outcome == Outcome::Success)
         .collect();
     let steps: u64 = results.iter().map(|r| u64::from(r.steps)).sum();
+    let danger_steps: u32 = results.iter().map(|r| r.danger_steps).sum();
     EvalSummary {
         policy: policy.to_string(),
-        scenario: format!("{:?}", config.scenario.name).to_lowercase(),
+        scenario: name_of(config.scenario.name),
         pedestrians: config.scenario.pedestrians,
+        crowd: name_of(config.crowd.model),
+        robot_visible: config.scenario.robot_visible,
         episodes: results.len(),
         seed,
         success_rate: rate(&|o| o == Outcome::Success),
+        success_rate_ci95: interval(&|o| o == Outcome::Success),
         person_collision_rate: rate(&|o| o.is_person_collision()),
+        person_collision_rate_ci95: interval(&|o| o.is_person_collision()),
         robot_at_fault_rate: rate(&|o| o == Outcome::PersonCollision),
         struck_from_behind_rate: rate(&|o| o == Outcome::StruckFromBehind),
         wall_collision_rate: rate(&|o| o == Outcome::WallCollision),
         timeout_rate: rate(&|o| o == Outcome::Timeout),
+        timeout_rate_ci95: interval(&|o| o == Outcome::Timeout),
         mean_time_to_goal: mean(successes.iter().map(|r| r.duration).collect()),
+        mean_time_to_goal_ci95: bootstrap_mean_interval(
+            &successes.iter().map(|r| r.duration).collect::<Vec<_>>(),
+            seed,
+        ),
         mean_return: results.iter().map(|r| r.total_reward).sum::<f64>() / n,
         discomfort_frequency: results
             .iter()
             .map(|r| f64::from(r.discomfort_steps))
             .sum::<f64>()
             / steps.max(1) as f64,
+        danger_frequency: f64::from(danger_steps) / steps.max(1) as f64,
+        mean_gap_in_danger: (danger_steps > 0).then(|| {
+            results.iter().map(|r| r.danger_gap_sum).sum::<f64>() / f64::from(danger_steps)
+        }),
         mean_min_gap: mean(
             results
                 .iter()
@@ -188,32 +234,103 @@ pub fn summarize(
     }
 }
 
+/// z of a two-sided 95 % interval.
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// Wilson's 95 % score interval of a rate of `hits` in `n` trials ([0, 1] when n is 0).
+pub fn wilson_interval(hits: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (n, p) = (n as f64, hits as f64 / n as f64);
+    let z2 = Z95 * Z95;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+/// Resamples of the bootstrap.
+const BOOTSTRAP_RESAMPLES: usize = 2000;
+
+/// The 95 % percentile-bootstrap interval of the mean of `values` (none when empty), from
+/// resamples drawn with a generator seeded by `seed`: the same values give the same interval.
+pub fn bootstrap_mean_interval(values: &[f64], seed: u64) -> Option<[f64; 2]> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut rng = Rng::new(derive(seed, Stream::Evaluation, &[u64::MAX]));
+    let n = values.len() as u64;
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| (0..n).map(|_| values[rng.below(n) as usize]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((q * (BOOTSTRAP_RESAMPLES - 1) as f64).round()) as usize];
+    Some([at(0.025), at(0.975)])
+}
+
+/// A configuration enum as the configuration spells it (`circle_crossing`, `orca`).
+fn name_of(value: impl Serialize) -> String {
+    serde_json::to_value(value)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
 impl EvalSummary {
     /// The table as text.
     pub fn table(&self) -> String {
         let opt =
             |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |v| format!("{v:.2} {unit}"));
         let pct = |v: f64| format!("{:.1}%", 100.0 * v);
+        let pct_ci = |v: f64, [lo, hi]: [f64; 2]| {
+            format!("{} [{:.1}, {:.1}]", pct(v), 100.0 * lo, 100.0 * hi)
+        };
+        let time = match (self.mean_time_to_goal, self.mean_time_to_goal_ci95) {
+            (Some(t), Some([lo, hi])) => format!("{t:.2} s [{lo:.2}, {hi:.2}]"),
+            _ => "-".to_string(),
+        };
         let rows = [
-            ("success rate", pct(self.success_rate)),
-            ("person collisions", pct(self.person_collision_rate)),
+            (
+                "success rate",
+                pct_ci(self.success_rate, self.success_rate_ci95),
+            ),
+            (
+                "person collisions",
+                pct_ci(self.person_collision_rate, self.person_collision_rate_ci95),
+            ),
             ("  robot at fault", pct(self.robot_at_fault_rate)),
             ("  struck from behind", pct(self.struck_from_behind_rate)),
             ("wall collisions", pct(self.wall_collision_rate)),
-            ("timeouts", pct(self.timeout_rate)),
-            ("mean time to goal", opt(self.mean_time_to_goal, "s")),
+            (
+                "timeouts",
+                pct_ci(self.timeout_rate, self.timeout_rate_ci95),
+            ),
+            ("mean time to goal", time),
             ("mean return", format!("{:.2}", self.mean_return)),
             ("discomfort frequency", pct(self.discomfort_frequency)),
+            ("  within 0.2 m (CrowdNav)", pct(self.danger_frequency)),
+            ("  mean gap there", opt(self.mean_gap_in_danger, "m")),
             ("mean minimum gap", opt(self.mean_min_gap, "m")),
             ("mean path length", opt(self.mean_path_length, "m")),
         ];
         let mut out = format!(
-            "policy {} | scenario {} | {} pedestrians | {} episodes | seed {}\n",
-            self.policy, self.scenario, self.pedestrians, self.episodes, self.seed
+            "policy {} | scenario {} | {} pedestrians ({}, robot {}) | {} episodes | seed {}\n",
+            self.policy,
+            self.scenario,
+            self.pedestrians,
+            self.crowd,
+            if self.robot_visible {
+                "visible"
+            } else {
+                "invisible"
+            },
+            self.episodes,
+            self.seed
         );
         for (name, value) in rows {
-            out.push_str(&format!("  {name:<22} {value:>10}\n"));
+            out.push_str(&format!("  {name:<26} {value:>22}\n"));
         }
+        out.push_str("  [95 % confidence intervals: Wilson for rates, bootstrap for means]\n");
         out
     }
 }
@@ -252,5 +369,36 @@ mod tests {
             text.contains("success rate") && text.contains("struck from behind"),
             "{text}"
         );
+    }
+
+    #[test]
+    fn wilson_intervals_match_hand_computed_values() {
+        // 95 of 100: Wilson gives [0.8883, 0.9785] (centre 0.9333, half-width 0.0451).
+        let [lo, hi] = wilson_interval(95, 100);
+        assert!(
+            (lo - 0.8883).abs() < 1e-4 && (hi - 0.9785).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        // No hits still leaves room above zero; all hits below one.
+        let [lo, hi] = wilson_interval(0, 50);
+        assert!(lo.abs() < 1e-12, "{lo}");
+        assert!((hi - 0.0713).abs() < 1e-4, "{hi}");
+        let [lo, hi] = wilson_interval(50, 50);
+        assert!(
+            (lo - 0.9287).abs() < 1e-4 && (hi - 1.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+    }
+
+    #[test]
+    fn bootstrap_intervals_bracket_the_mean_and_repeat_for_the_same_seed() {
+        let values: Vec<f64> = (0..200).map(|i| 10.0 + f64::from(i % 7)).collect();
+        let mean = values.iter().sum::<f64>() / 200.0;
+        let [lo, hi] = bootstrap_mean_interval(&values, 3).expect("values");
+        assert!(lo < mean && mean < hi, "{lo} {mean} {hi}");
+        // Standard error = sd / sqrt(n) = 2.0 / 14.1: the interval is about ±0.28 wide.
+        assert!((hi - lo - 0.55).abs() < 0.1, "{lo} {hi}");
+        assert_eq!(bootstrap_mean_interval(&values, 3), Some([lo, hi]));
+        assert_eq!(bootstrap_mean_interval(&[], 3), None);
     }
 }

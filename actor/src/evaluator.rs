@@ -40,16 +40,7 @@ pub fn greedy_episode(
             break outcome;
         }
     };
-    let s = env.summary();
-    let result = EpisodeResult {
-        outcome,
-        duration: f64::from(s.steps) * env.step_time(),
-        total_reward: s.total_reward,
-        path_length: s.path_length,
-        min_gap: s.min_gap,
-        discomfort_steps: s.discomfort_steps,
-        steps: s.steps,
-    };
+    let result = EpisodeResult::of(env, outcome);
     if values.len() != rewards.len() {
         return (result, None);
     }

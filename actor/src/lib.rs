@@ -2,7 +2,7 @@
 //!
 //! The simulator: a [`Scenario`] (static geometry in a parry2d BVH, where the robot starts and
 //! where people walk) holds a [`Crowd`] of pedestrians moving by the Helbing–Molnár social
-//! force, a holonomic [`Robot`] and its [`Laser`]; an [`Env`] steps them together and turns
+//! force or by ORCA, a holonomic [`Robot`] and its [`Laser`]; an [`Env`] steps them together and turns
 //! the result into an observation and a [`reward`]. [`NStepBuffer`] assembles n-step
 //! transitions. [`Policy`] is what drives the robot in evaluation (the Social Force baseline,
 //! random, or a learned network); [`Actor`] is the training-time loop that explores, sends
@@ -18,7 +18,9 @@ pub mod evaluator;
 pub mod geometry;
 pub mod laser;
 pub mod nstep;
+pub mod orca;
 pub mod policy;
+pub mod protocol;
 pub mod render;
 pub mod reward;
 pub mod robot;

@@ -6,7 +6,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use throng_actor::actor_loop::check_identity;
 use throng_actor::eval::{evaluate, summarize};
-use throng_actor::policy::{Policy, SocialForceRobot, load_learned};
+use throng_actor::policy::{OrcaRobot, Policy, SocialForceRobot, load_learned};
+use throng_actor::protocol::Protocol;
 use throng_actor::robot::ActionGrid;
 use throng_actor::{Actor, ActorIdentity, Env, bench, evaluator, render, tune};
 use throng_shared::config::ScenarioKind;
@@ -47,7 +48,7 @@ impl ConfigArgs {
     /// handed in), with the `--set` overrides on top; otherwise as [`ConfigArgs::load`].
     fn load_for(&self, policy: &str) -> Result<Config> {
         let file = match (&self.config, policy) {
-            (Some(_), _) | (None, "sfm" | "random") => None,
+            (Some(_), _) | (None, "sfm" | "orca" | "random") => None,
             (None, path) => throng_actor::policy::find_policy_file(Path::new(path)),
         };
         let Some(file) = file else {
@@ -65,7 +66,12 @@ impl ConfigArgs {
 /// Scenario options of eval, render and bench-sim.
 #[derive(clap::Args, Clone)]
 struct ScenarioArgs {
-    /// hallway, circle_crossing or custom (default: the configuration's).
+    /// A named protocol laid over the configuration before --scenario and --pedestrians:
+    /// `crowdnav` = CrowdNav's test (circle crossing, radius 4 m, 5 ORCA humans who do not see
+    /// the robot, 25 s limit; eval runs 500 test cases unless --episodes says otherwise).
+    #[arg(long)]
+    protocol: Option<String>,
+    /// hallway, circle_crossing, square_crossing or custom (default: the configuration's).
     #[arg(long)]
     scenario: Option<String>,
     /// Pedestrians per episode (default: the configuration's).
@@ -74,19 +80,39 @@ struct ScenarioArgs {
 }
 
 impl ScenarioArgs {
+    fn protocol(&self) -> Result<Option<Protocol>> {
+        self.protocol
+            .as_deref()
+            .map(|name| {
+                Protocol::from_name(name)
+                    .with_context(|| format!("unknown protocol `{name}`: expected crowdnav"))
+            })
+            .transpose()
+    }
+
     fn apply(&self, config: &Config) -> Result<Config> {
-        let mut config = config.clone();
+        let mut config = match self.protocol()? {
+            Some(protocol) => protocol.apply(config),
+            None => config.clone(),
+        };
         if let Some(name) = &self.scenario {
             config.scenario.name = match name.as_str() {
                 "hallway" => ScenarioKind::Hallway,
                 "circle_crossing" => ScenarioKind::CircleCrossing,
+                "square_crossing" => ScenarioKind::SquareCrossing,
                 "custom" => ScenarioKind::Custom,
                 other => {
-                    bail!("unknown scenario `{other}`: expected hallway, circle_crossing or custom")
+                    bail!(
+                        "unknown scenario `{other}`: expected hallway, circle_crossing, square_crossing or custom"
+                    )
                 }
             };
-            // CrowdNav's circle crossing has 5 people unless asked otherwise.
-            if config.scenario.name == ScenarioKind::CircleCrossing && self.pedestrians.is_none() {
+            // CrowdNav's crossings have 5 people unless asked otherwise.
+            let crossing = matches!(
+                config.scenario.name,
+                ScenarioKind::CircleCrossing | ScenarioKind::SquareCrossing
+            );
+            if crossing && self.pedestrians.is_none() && self.protocol.is_none() {
                 config.scenario.pedestrians = 5;
             }
         }
@@ -128,13 +154,14 @@ enum Command {
         config: ConfigArgs,
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// sfm (the Social Force baseline), random, or a path: a .weights file, a checkpoint
-        /// directory, or a run directory (its newest complete checkpoint).
+        /// sfm (the Social Force baseline), orca (the ORCA baseline), random, or a path: a
+        /// .weights file, a checkpoint directory, or a run directory (its newest complete
+        /// checkpoint).
         #[arg(long)]
         policy: String,
-        /// Episodes to run.
-        #[arg(long, default_value_t = 200)]
-        episodes: usize,
+        /// Episodes to run (default 200, or the protocol's).
+        #[arg(long)]
+        episodes: Option<usize>,
         /// Evaluation seed (keep it apart from training seeds).
         #[arg(long, default_value_t = 1000)]
         seed: u64,
@@ -151,7 +178,7 @@ enum Command {
         config: ConfigArgs,
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// sfm, random, or a policy path (as for eval).
+        /// sfm, orca, random, or a policy path (as for eval).
         #[arg(long)]
         policy: String,
         /// The episode's seed.
@@ -221,7 +248,7 @@ fn main() {
     }
 }
 
-/// The policy `spec` names: `sfm`, `random`, or a learned policy's path.
+/// The policy `spec` names: `sfm`, `orca`, `random`, or a learned policy's path.
 fn make_policy(spec: &str, config: &Config) -> Result<Box<dyn Fn() -> Policy + Sync>> {
     match spec {
         "sfm" => {
@@ -229,6 +256,10 @@ fn make_policy(spec: &str, config: &Config) -> Result<Box<dyn Fn() -> Policy + S
             Ok(Box::new(move || {
                 Policy::SocialForce(SocialForceRobot::new(&config))
             }))
+        }
+        "orca" => {
+            let config = config.clone();
+            Ok(Box::new(move || Policy::Orca(OrcaRobot::new(&config))))
         }
         "random" => {
             let grid = ActionGrid::new(&config.robot);
@@ -286,6 +317,7 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             json,
         } => {
+            let episodes = episodes.unwrap_or(scenario.protocol()?.map_or(200, Protocol::episodes));
             let config = scenario.apply(&config.load_for(&policy)?)?;
             let make = make_policy(&policy, &config)?;
             let threads = threads

@@ -1,5 +1,5 @@
-//! The policies that drive the robot: the Social Force baseline, a random policy, and a learned
-//! network (greedy, as in evaluation).
+//! The policies that drive the robot: the Social Force and ORCA baselines, a random policy, and
+//! a learned network (greedy, as in evaluation).
 //!
 //! The Social Force robot is the thesis's baseline: it relaxes toward its waypoint at full
 //! speed and is pushed away from people and walls by A·exp((r − d)/B), with the same velocity
@@ -8,6 +8,7 @@
 
 use crate::env::Env;
 use crate::geometry::{Vec2, rotate};
+use crate::orca::{Neighbour, Orca};
 use crate::robot::{ActionGrid, Command};
 use burn::prelude::*;
 use throng_shared::config::{Algorithm, BaselineConfig, Config, RobotConfig};
@@ -79,6 +80,60 @@ impl SocialForceRobot {
         if s > self.limits.max_speed {
             v *= self.limits.max_speed / s;
         }
+        let body = rotate(v, -robot.heading);
+        Command {
+            vx: body.x,
+            vy: body.y,
+            omega: 0.0,
+        }
+    }
+}
+
+/// The ORCA robot (CrowdNav's ORCA baseline): the velocity ORCA picks against every person,
+/// seen exactly, as if they shared the avoidance (they do not when the robot is invisible).
+#[derive(Debug, Clone)]
+pub struct OrcaRobot {
+    orca: Orca,
+    max_speed: f64,
+    bodies: Vec<Neighbour>,
+}
+
+impl OrcaRobot {
+    /// The robot with `config.crowd.orca`'s horizons, at the robot's own speed limit.
+    pub fn new(config: &Config) -> Self {
+        Self {
+            orca: Orca::new(&config.crowd.orca),
+            max_speed: config.robot.max_speed,
+            bodies: Vec::new(),
+        }
+    }
+
+    /// The command for the current state of `env`.
+    pub fn act(&mut self, env: &Env) -> Command {
+        let robot = env.robot();
+        let crowd = env.crowd();
+        self.bodies.clear();
+        self.bodies.push(Neighbour {
+            position: robot.position,
+            velocity: robot.world_velocity(),
+            radius: robot.radius(),
+        });
+        for (&position, &velocity) in crowd.position.iter().zip(&crowd.velocity) {
+            self.bodies.push(Neighbour {
+                position,
+                velocity,
+                radius: crowd.radius(),
+            });
+        }
+        let v = self.orca.velocity(
+            self.bodies[0],
+            0,
+            &self.bodies,
+            env.goal(),
+            self.max_speed,
+            env.step_time(),
+            env.scenario().map(),
+        );
         let body = rotate(v, -robot.heading);
         Command {
             vx: body.x,
@@ -203,6 +258,8 @@ pub fn argmax(values: &[f32]) -> usize {
 pub enum Policy {
     /// The Social Force baseline.
     SocialForce(SocialForceRobot),
+    /// The ORCA baseline.
+    Orca(OrcaRobot),
     /// Uniform over the discrete grid (DQN's action set), from its own generator.
     Random(ActionGrid, Rng),
     /// A trained network.
@@ -214,6 +271,7 @@ impl Policy {
     pub fn act(&mut self, env: &Env) -> Command {
         match self {
             Policy::SocialForce(sfm) => sfm.act(env),
+            Policy::Orca(orca) => orca.act(env),
             Policy::Random(grid, rng) => grid.command(rng.below(grid.len() as u64) as usize),
             Policy::Learned(learned) => learned.act_with_value(env).0,
         }

@@ -10,7 +10,7 @@
 
 use crate::crowd::Crowd;
 use crate::geometry::{Segment, StaticMap, Vec2, polygon_segments};
-use throng_shared::config::{Config, PedestrianConfig, ScenarioConfig, ScenarioKind};
+use throng_shared::config::{Config, CrowdModel, PedestrianConfig, ScenarioConfig, ScenarioKind};
 use throng_shared::seed::Rng;
 
 /// Where the robot starts and where it must go in one episode.
@@ -29,6 +29,8 @@ pub struct Layout {
 pub struct Scenario {
     config: ScenarioConfig,
     pedestrian: PedestrianConfig,
+    /// Every pedestrian's desired speed when it is not drawn (ORCA's preferred speed).
+    fixed_speed: Option<f64>,
     robot_radius: f64,
     map: StaticMap,
     /// Closed shapes nobody may spawn inside (pillars and polygons).
@@ -70,6 +72,8 @@ impl Scenario {
         Self {
             config: s.clone(),
             pedestrian: config.pedestrians.clone(),
+            fixed_speed: (config.crowd.model == CrowdModel::Orca)
+                .then_some(config.crowd.orca.preferred_speed),
             robot_radius: config.robot.radius,
             map: StaticMap::new(segments),
             solids,
@@ -106,6 +110,13 @@ impl Scenario {
                 include(Vec2::new(-r, -r));
                 include(Vec2::new(r, r));
             }
+            ScenarioKind::SquareCrossing => {
+                let r = (self.config.square_crossing.width / 2.0)
+                    .max(self.config.circle_crossing.radius)
+                    + 1.0;
+                include(Vec2::new(-r, -r));
+                include(Vec2::new(r, r));
+            }
             ScenarioKind::Custom => {
                 let c = &self.config.custom;
                 for p in c.waypoints.iter().chain([&c.robot_start, &c.robot_goal]) {
@@ -128,7 +139,9 @@ impl Scenario {
         for _ in 0..pedestrians {
             let (position, goal) = self.place_pedestrian(rng, crowd, &layout);
             let p = &self.pedestrian;
-            let speed = (p.speed_mean + p.speed_std * rng.normal()).clamp(p.speed_min, p.speed_max);
+            let speed = self.fixed_speed.unwrap_or_else(|| {
+                (p.speed_mean + p.speed_std * rng.normal()).clamp(p.speed_min, p.speed_max)
+            });
             crowd.push(position, goal, speed);
         }
         layout
@@ -146,7 +159,7 @@ impl Scenario {
                     Vec2::new(h.start_margin + along, rng.range(-lat, lat)),
                 )
             }
-            ScenarioKind::CircleCrossing => {
+            ScenarioKind::CircleCrossing | ScenarioKind::SquareCrossing => {
                 let r = self.config.circle_crossing.radius;
                 (Vec2::new(0.0, -r), Vec2::new(0.0, r))
             }
@@ -216,6 +229,11 @@ impl Scenario {
                 let goal = -base + Vec2::new(rng.range(-j, j), rng.range(-j, j));
                 (p, goal)
             }
+            ScenarioKind::SquareCrossing => {
+                let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
+                let p = self.square_point(side, rng);
+                (p, self.square_point(-side, rng))
+            }
             ScenarioKind::Custom => {
                 let w = &self.config.custom.waypoints;
                 let from = rng.below(w.len() as u64) as usize;
@@ -242,6 +260,13 @@ impl Scenario {
         Vec2::new(x, rng.range(-w, w))
     }
 
+    /// A random point of the square crossing's half on `side` (+1 right of the robot's path,
+    /// −1 left).
+    fn square_point(&self, side: f64, rng: &mut Rng) -> Vec2 {
+        let w = self.config.square_crossing.width;
+        Vec2::new(side * rng.range(0.0, w / 2.0), rng.range(-w / 2.0, w / 2.0))
+    }
+
     /// The next goal of a pedestrian that reached `goal`.
     pub fn next_goal(&self, goal: Vec2, rng: &mut Rng) -> Vec2 {
         match self.config.name {
@@ -252,6 +277,7 @@ impl Scenario {
                 let j = self.config.circle_crossing.jitter;
                 -goal + Vec2::new(rng.range(-j, j), rng.range(-j, j))
             }
+            ScenarioKind::SquareCrossing => self.square_point(-goal.x.signum(), rng),
             ScenarioKind::Custom => {
                 let w = &self.config.custom.waypoints;
                 let current = w
@@ -300,7 +326,7 @@ mod tests {
     fn hallway_spawns_everyone_inside_apart_and_away_from_the_robot() {
         let config = Config::default();
         let scenario = Scenario::new(&config);
-        let mut crowd = Crowd::new(&config.pedestrians);
+        let mut crowd = Crowd::new(&config.pedestrians, &config.crowd);
         for seed in 0..50 {
             let layout = scenario.spawn(&mut Rng::new(seed), 10, &mut crowd);
             assert_eq!(crowd.len(), 10);
@@ -334,7 +360,7 @@ mod tests {
         )
         .unwrap();
         let scenario = Scenario::new(&config);
-        let mut crowd = Crowd::new(&config.pedestrians);
+        let mut crowd = Crowd::new(&config.pedestrians, &config.crowd);
         let layout = scenario.spawn(&mut Rng::new(1), 5, &mut crowd);
         assert_eq!(layout.start, Vec2::new(0.0, -4.0));
         for (p, g) in crowd.position.iter().zip(&crowd.goal) {

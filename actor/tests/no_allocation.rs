@@ -1,5 +1,6 @@
 //! The simulator's hot path allocates nothing: after warm-up, env steps (social force, laser,
-//! observation, reward, n-step assembly) and even episode resets make no heap allocation.
+//! observation, reward, n-step assembly) and even episode resets make no heap allocation, with
+//! either crowd model.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -51,6 +52,8 @@ fn env_steps_and_resets_allocate_nothing_after_warm_up() {
     for scenario in [
         "",
         "[scenario]\nname = \"circle_crossing\"\npedestrians = 5\n",
+        "[crowd]\nmodel = \"orca\"\n",
+        "[scenario]\nname = \"square_crossing\"\npedestrians = 10\n[crowd]\nmodel = \"orca\"\n",
     ] {
         let config = Config::from_toml(scenario, "test").unwrap();
         let mut env = Env::new(&config);

@@ -7,6 +7,7 @@
 #![deny(missing_docs)]
 
 pub mod process;
+pub mod results;
 pub mod scaling;
 pub mod signals;
 pub mod status;

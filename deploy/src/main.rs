@@ -5,8 +5,9 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use throng_deploy::{scaling, supervisor};
+use throng_deploy::{results, scaling, supervisor};
 use throng_shared::Config;
+use throng_shared::config::Algorithm;
 
 #[derive(Parser)]
 #[command(
@@ -65,6 +66,45 @@ enum Command {
         /// Where scaling.csv and scaling.png go (default: <runs_dir>/scaling-<time>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Where the actor, learner and replay-server binaries are (default: beside this one).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+    },
+    /// Reproduce RESULTS.md's table: train each algorithm on each seed (runs
+    /// results-<algo>-s<seed>, skipped when already trained), evaluate them and the Social
+    /// Force and ORCA robots in the hallway (people who see the robot, and who do not) and in
+    /// the CrowdNav protocol, and rewrite the table and figures between RESULTS.md's markers.
+    Results {
+        /// Algorithms to train (dqn, ddpg, td3).
+        #[arg(long, value_delimiter = ',', default_value = "dqn,td3")]
+        algorithms: Vec<String>,
+        /// Training seeds.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        seeds: Vec<u64>,
+        /// Seconds of training per run.
+        #[arg(long, default_value_t = 1800.0)]
+        duration: f64,
+        /// Actor processes per run.
+        #[arg(long, default_value_t = 2)]
+        actors: u32,
+        /// Episodes per hallway evaluation (the CrowdNav protocol runs its 500).
+        #[arg(long, default_value_t = 200)]
+        episodes: usize,
+        /// Evaluation seed: the test cases.
+        #[arg(long, default_value_t = 1000)]
+        eval_seed: u64,
+        /// Run configuration (TOML) laid over the embedded defaults, for every run.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override one key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// The file whose generated block is rewritten.
+        #[arg(long, default_value = "RESULTS.md")]
+        out: PathBuf,
+        /// Where the learning-curve figures go.
+        #[arg(long, default_value = "docs/results")]
+        figures: PathBuf,
         /// Where the actor, learner and replay-server binaries are (default: beside this one).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
@@ -162,6 +202,53 @@ fn run(cli: Cli) -> Result<i32> {
                 &out,
             )?;
             println!("wrote {0}/scaling.csv and {0}/scaling.png", out.display());
+            Ok(0)
+        }
+        Command::Results {
+            algorithms,
+            seeds,
+            duration,
+            actors,
+            episodes,
+            eval_seed,
+            config,
+            overrides,
+            out,
+            figures,
+            bin_dir,
+        } => {
+            let config = Config::load(config.as_deref(), &overrides)?;
+            let algorithms = algorithms
+                .iter()
+                .map(|a| match a.as_str() {
+                    "dqn" => Ok(Algorithm::Dqn),
+                    "ddpg" => Ok(Algorithm::Ddpg),
+                    "td3" => Ok(Algorithm::Td3),
+                    other => Err(anyhow::anyhow!(
+                        "unknown algorithm `{other}` in --algorithms: expected dqn, ddpg or td3"
+                    )),
+                })
+                .collect::<Result<Vec<_>>>()?;
+            if seeds.is_empty() || duration <= 0.0 || episodes == 0 {
+                anyhow::bail!("--seeds must list seeds, --duration and --episodes be positive");
+            }
+            let plan = results::Plan {
+                base: supervisor::Launch {
+                    run_id: String::new(),
+                    config,
+                    actors,
+                    duration: None,
+                    bin_dir: resolve_bin_dir(bin_dir)?,
+                },
+                algorithms,
+                seeds,
+                duration: Duration::from_secs_f64(duration),
+                episodes,
+                eval_seed,
+                results_file: out,
+                figures_dir: figures,
+            };
+            results::run(&plan)?;
             Ok(0)
         }
         Command::ScalingPlot { csv, png } => {

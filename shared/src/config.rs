@@ -67,6 +67,7 @@ pub struct Config {
     pub episode: EpisodeConfig,
     pub scenario: ScenarioConfig,
     pub pedestrians: PedestrianConfig,
+    pub crowd: CrowdConfig,
     pub robot: RobotConfig,
     pub laser: LaserConfig,
     pub reward: RewardConfig,
@@ -139,6 +140,8 @@ pub enum ScenarioKind {
     Hallway,
     /// CrowdNav's circle crossing.
     CircleCrossing,
+    /// CrowdNav's square crossing.
+    SquareCrossing,
     /// User-drawn geometry and routes.
     Custom,
 }
@@ -154,6 +157,7 @@ pub struct ScenarioConfig {
     pub polygons: Vec<Vec<[f64; 2]>>,
     pub hallway: HallwayConfig,
     pub circle_crossing: CircleCrossingConfig,
+    pub square_crossing: SquareCrossingConfig,
     pub custom: CustomConfig,
 }
 
@@ -176,6 +180,13 @@ pub struct HallwayConfig {
 pub struct CircleCrossingConfig {
     pub radius: f64,
     pub jitter: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct SquareCrossingConfig {
+    pub width: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -209,6 +220,35 @@ pub struct PedestrianConfig {
     pub interaction_range: f64,
     pub substeps: u32,
     pub goal_tolerance: f64,
+}
+
+/// How pedestrians move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CrowdModel {
+    /// Helbing–Molnár social forces ([pedestrians]).
+    SocialForce,
+    /// Optimal reciprocal collision avoidance ([crowd.orca]).
+    Orca,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct CrowdConfig {
+    pub model: CrowdModel,
+    pub orca: OrcaConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct OrcaConfig {
+    pub preferred_speed: f64,
+    pub neighbor_distance: f64,
+    pub max_neighbors: u32,
+    pub time_horizon: f64,
+    pub time_horizon_walls: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -689,6 +729,7 @@ impl Config {
         }
         c.positive("scenario.circle_crossing.radius", s.circle_crossing.radius);
         c.non_negative("scenario.circle_crossing.jitter", s.circle_crossing.jitter);
+        c.positive("scenario.square_crossing.width", s.square_crossing.width);
         if s.name == ScenarioKind::CircleCrossing {
             let r = s.circle_crossing.radius;
             let spacing = 2.0 * std::f64::consts::PI * r / s.pedestrians.max(1) as f64;
@@ -752,6 +793,12 @@ impl Config {
             "must be at least 1",
         );
         c.positive("pedestrians.goal_tolerance", p.goal_tolerance);
+
+        let o = &self.crowd.orca;
+        c.positive("crowd.orca.preferred_speed", o.preferred_speed);
+        c.non_negative("crowd.orca.neighbor_distance", o.neighbor_distance);
+        c.positive("crowd.orca.time_horizon", o.time_horizon);
+        c.positive("crowd.orca.time_horizon_walls", o.time_horizon_walls);
 
         let r = &self.robot;
         c.positive("robot.radius", r.radius);

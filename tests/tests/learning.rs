@@ -52,18 +52,22 @@ fn evaluate(run: &TestRun, policy: &str) -> Value {
 /// Trains `algorithm` for `rounds` lockstep rounds of seed `seed` on the trivial scenario and
 /// returns the (learned, random) success rates.
 fn learned_and_random_success(algorithm: &str, rounds: u32, seed: u64) -> (f64, f64) {
-    let small = SMALL
+    let mut small = SMALL
         .replace("[scenario]\npedestrians = 2\n", "")
         .replace("[dqn]\n", "[dqn]\nlearning_rate = 5e-4\n")
         .replace(
             "target_update_interval = 50",
             "target_update_interval = 200",
         )
-        .replace(
+        .replace("envs = 2", "envs = 4");
+    if algorithm == "ddpg" {
+        // A faster actor and faster targets for DDPG; TD3 learns with its defaults (actor
+        // learning rate 3e-4, tau 0.005) and fails on seed 2 with these.
+        small = small.replace(
             "[ddpg]\n",
             "[ddpg]\nactor_learning_rate = 1e-3\ntau = 0.01\n",
-        )
-        .replace("envs = 2", "envs = 4");
+        );
+    }
     let toml = format!("{small}\n{TRIVIAL}rounds = {rounds}\n[run]\nalgorithm = \"{algorithm}\"\n");
     let run = TestRun::new(&format!("learn-{algorithm}-s{seed}"), &toml);
     let mut sup = run.spawn(
@@ -116,9 +120,8 @@ fn ddpg_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
 }
 
 #[test]
-#[ignore = "TD3 gets 0.70 / 0.00 / 1.00 on seeds 1-3 with these DDPG overrides; with its defaults (actor lr 3e-4, tau 0.005) and 360 rounds 1.00 on each (release, by hand, 2026-12-15), too slow to confirm in debug this session; run with --ignored"]
 fn td3_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
-    learns_on_every_seed("td3", 240);
+    learns_on_every_seed("td3", 360);
 }
 
 #[test]

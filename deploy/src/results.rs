@@ -1,0 +1,458 @@
+//! The results table, reproducible with one command: trains every requested algorithm on every
+//! seed (timed runs, as a user runs them), evaluates each final policy and the Social Force and
+//! ORCA robots in every protocol with `actor eval`, and writes the tables, with 95 % confidence
+//! intervals, and one learning-curve figure per algorithm into RESULTS.md between its markers.
+//!
+//! A run already trained (its learner wrote its exit report) is evaluated, not trained again,
+//! so an interrupted experiment continues where it stopped.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use serde_json::Value;
+use throng_shared::config::Algorithm;
+use throng_shared::run::RunDir;
+
+use crate::supervisor::{self, Launch};
+
+/// Where the generated part of RESULTS.md starts and ends.
+const BEGIN: &str = "<!-- results:begin (written by `supervisor results`; edits here are lost) -->";
+const END: &str = "<!-- results:end -->";
+
+/// One evaluation setting of the table.
+#[derive(Debug, Clone, Copy)]
+struct Setting {
+    /// The table's heading.
+    title: &'static str,
+    /// `actor eval` options beyond the policy, seed and episodes.
+    args: &'static [&'static str],
+    /// Whether the protocol fixes its own number of test cases.
+    own_episodes: bool,
+}
+
+const SETTINGS: [Setting; 3] = [
+    Setting {
+        title: "Hallway, 10 people who see the robot (the training scenario)",
+        args: &["--scenario", "hallway", "--pedestrians", "10"],
+        own_episodes: false,
+    },
+    Setting {
+        title: "Hallway, 10 people who do not see the robot",
+        args: &[
+            "--scenario",
+            "hallway",
+            "--pedestrians",
+            "10",
+            "--set",
+            "scenario.robot_visible=false",
+        ],
+        own_episodes: false,
+    },
+    Setting {
+        title: "CrowdNav protocol (`actor eval --protocol crowdnav`: circle crossing, 5 ORCA humans, invisible robot, 25 s, 500 test cases)",
+        args: &["--protocol", "crowdnav"],
+        own_episodes: true,
+    },
+];
+
+/// CrowdNav's published test figures (Chen et al. 2019, table 1; 5 humans, 500 cases): the
+/// policies see every human's exact position and velocity.
+const PUBLISHED: [(&str, f64); 5] = [
+    ("ORCA", 0.43),
+    ("CADRL", 0.78),
+    ("LSTM-RL", 0.95),
+    ("SARL", 0.99),
+    ("LM-SARL", 1.00),
+];
+
+/// What to train and how to evaluate it.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Configuration, actors and binaries of every training run (its algorithm is replaced).
+    pub base: Launch,
+    /// Algorithms to train.
+    pub algorithms: Vec<Algorithm>,
+    /// Training seeds.
+    pub seeds: Vec<u64>,
+    /// Training time per run.
+    pub duration: Duration,
+    /// Episodes per hallway evaluation.
+    pub episodes: usize,
+    /// Evaluation seed (the test cases).
+    pub eval_seed: u64,
+    /// The results file to update.
+    pub results_file: PathBuf,
+    /// Where the figures go.
+    pub figures_dir: PathBuf,
+}
+
+/// One evaluated policy: its label and one `actor eval --json` summary per setting.
+struct Row {
+    label: String,
+    summaries: Vec<Value>,
+}
+
+/// Runs the plan: training (where not done yet), evaluation, figures, RESULTS.md.
+pub fn run(plan: &Plan) -> Result<()> {
+    let mut groups: Vec<(Algorithm, Vec<Row>)> = Vec::new();
+    for &algorithm in &plan.algorithms {
+        let mut rows = Vec::new();
+        let mut run_dirs = Vec::new();
+        for &seed in &plan.seeds {
+            let run_dir = train(plan, algorithm, seed)?;
+            let label = format!("{} seed {seed}", name(algorithm));
+            eprintln!("results: evaluating {label}");
+            rows.push(evaluate(
+                plan,
+                &run_dir.root().display().to_string(),
+                label,
+            )?);
+            run_dirs.push(run_dir.root().to_path_buf());
+        }
+        figure(plan, algorithm, &run_dirs)?;
+        groups.push((algorithm, rows));
+    }
+    let baselines = vec![
+        evaluate(plan, "sfm", "Social Force robot".into())?,
+        evaluate(plan, "orca", "ORCA robot".into())?,
+    ];
+    let markdown = render(plan, &groups, &baselines);
+    write_between_markers(&plan.results_file, &markdown)?;
+    eprintln!("results: wrote {}", plan.results_file.display());
+    Ok(())
+}
+
+fn name(algorithm: Algorithm) -> &'static str {
+    match algorithm {
+        Algorithm::Dqn => "dqn",
+        Algorithm::Ddpg => "ddpg",
+        Algorithm::Td3 => "td3",
+    }
+}
+
+/// Trains `algorithm` on `seed` for the plan's duration unless that run already finished.
+fn train(plan: &Plan, algorithm: Algorithm, seed: u64) -> Result<RunDir> {
+    let mut config = plan.base.config.clone();
+    config.run.algorithm = algorithm;
+    config.run.seed = seed;
+    let run_id = format!("results-{}-s{seed}", name(algorithm));
+    let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
+    if run_dir.report_file("learner").exists() {
+        eprintln!("results: {run_id} is trained already; evaluating it");
+        return Ok(run_dir);
+    }
+    if run_dir.root().exists() {
+        bail!(
+            "{} exists but its learner never finished (no reports/learner.json): remove it to train it again",
+            run_dir.root().display()
+        );
+    }
+    eprintln!(
+        "results: training {run_id} for {} s",
+        plan.duration.as_secs()
+    );
+    let launch = Launch {
+        config,
+        run_id: run_id.clone(),
+        duration: Some(plan.duration),
+        ..plan.base.clone()
+    };
+    let outcome = supervisor::run(&launch)?;
+    if crate::signals::received() > 0 {
+        bail!("interrupted while training {run_id}; run again to continue");
+    }
+    if !outcome.clean {
+        bail!("{run_id} did not end cleanly; see its logs");
+    }
+    Ok(run_dir)
+}
+
+/// Evaluates `policy` in every setting.
+fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
+    let mut summaries = Vec::new();
+    for setting in SETTINGS {
+        let mut command = Command::new(plan.base.bin_dir.join("actor"));
+        command
+            .args(["eval", "--json", "--policy", policy])
+            .args(["--seed", &plan.eval_seed.to_string()])
+            .args(setting.args);
+        if !setting.own_episodes {
+            command.args(["--episodes", &plan.episodes.to_string()]);
+        }
+        let output = command
+            .output()
+            .with_context(|| format!("running {}", plan.base.bin_dir.join("actor").display()))?;
+        if !output.status.success() {
+            bail!(
+                "actor eval of {policy} ({}) failed: {}",
+                setting.title,
+                String::from_utf8_lossy(&output.stderr).trim()
+            );
+        }
+        summaries.push(
+            serde_json::from_slice(&output.stdout)
+                .with_context(|| format!("actor eval of {policy} printed no JSON"))?,
+        );
+    }
+    Ok(Row { label, summaries })
+}
+
+/// The learning curves of one algorithm's seeds (`learner compare`).
+fn figure(plan: &Plan, algorithm: Algorithm, run_dirs: &[PathBuf]) -> Result<()> {
+    std::fs::create_dir_all(&plan.figures_dir)
+        .with_context(|| format!("creating {}", plan.figures_dir.display()))?;
+    let out = plan
+        .figures_dir
+        .join(format!("results-{}.png", name(algorithm)));
+    let status = Command::new(plan.base.bin_dir.join("learner"))
+        .args(["compare", "--title", name(algorithm), "--out"])
+        .arg(&out)
+        .args(run_dirs)
+        .status()
+        .context("running learner compare")?;
+    if !status.success() {
+        bail!("learner compare for {} failed", name(algorithm));
+    }
+    Ok(())
+}
+
+/// Minutes from the start of a run to its first greedy evaluation with ≥ 90 % success at its
+/// last curriculum stage's crowd (None if it never got there).
+fn minutes_to_90(run_dir: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(run_dir.join("metrics.jsonl")).ok()?;
+    let records: Vec<Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let evals = records.iter().filter(|r| r["kind"] == "eval");
+    let most = evals
+        .clone()
+        .filter_map(|r| r["eval/pedestrians"].as_u64())
+        .max()?;
+    let updates = evals
+        .filter(|r| r["eval/pedestrians"].as_u64() == Some(most))
+        .find(|r| r["eval/success_rate"].as_f64().is_some_and(|s| s >= 0.9))?["updates"]
+        .as_u64()?;
+    records
+        .iter()
+        .filter(|r| r["kind"] == "learner" && r["updates"].as_u64() <= Some(updates))
+        .filter_map(|r| r["wall"]["time_s"].as_f64())
+        .last()
+        .map(|s| s / 60.0)
+}
+
+fn rate(summary: &Value, key: &str) -> String {
+    let value = summary[key].as_f64().unwrap_or(f64::NAN);
+    let ci = &summary[format!("{key}_ci95")];
+    match (ci[0].as_f64(), ci[1].as_f64()) {
+        (Some(lo), Some(hi)) => format!(
+            "{:.1} [{:.1}, {:.1}]",
+            100.0 * value,
+            100.0 * lo,
+            100.0 * hi
+        ),
+        _ => format!("{:.1}", 100.0 * value),
+    }
+}
+
+fn time(summary: &Value) -> String {
+    let ci = &summary["mean_time_to_goal_ci95"];
+    match (
+        summary["mean_time_to_goal"].as_f64(),
+        ci[0].as_f64(),
+        ci[1].as_f64(),
+    ) {
+        (Some(t), Some(lo), Some(hi)) => format!("{t:.2} [{lo:.2}, {hi:.2}]"),
+        _ => "–".to_string(),
+    }
+}
+
+fn percent(summary: &Value, key: &str) -> String {
+    summary[key]
+        .as_f64()
+        .map_or("–".to_string(), |v| format!("{:.1}", 100.0 * v))
+}
+
+/// One table row of `summary`.
+fn table_row(label: &str, summary: &Value) -> String {
+    format!(
+        "| {label} | {} | {} | {} | {} | {} | {} |\n",
+        rate(summary, "success_rate"),
+        rate(summary, "person_collision_rate"),
+        rate(summary, "timeout_rate"),
+        time(summary),
+        percent(summary, "discomfort_frequency"),
+        percent(summary, "danger_frequency"),
+    )
+}
+
+/// Mean and min–max of `key` over `rows`' summaries of setting `s`.
+fn spread(rows: &[Row], s: usize, key: &str) -> String {
+    let values: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.summaries[s][key].as_f64())
+        .collect();
+    if values.is_empty() {
+        return "–".to_string();
+    }
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    let (lo, hi) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+    format!(
+        "**{:.1}** ({:.1}–{:.1})",
+        100.0 * mean,
+        100.0 * lo,
+        100.0 * hi
+    )
+}
+
+/// The generated part of RESULTS.md.
+fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> String {
+    let mut md = format!(
+        "## Results table\n\n`supervisor results --algorithms {} --seeds {} --duration {} \
+         --episodes {} --eval-seed {}` ({} actors per run; {} cores). Rates in %, with 95 % \
+         confidence intervals (Wilson); time to goal in s over successes (bootstrap interval); \
+         discomfort: share of steps with a person within the reward's discomfort distance \
+         ({} m); CrowdNav's: within 0.2 m.\n\n",
+        plan.algorithms
+            .iter()
+            .map(|a| name(*a))
+            .collect::<Vec<_>>()
+            .join(","),
+        plan.seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(","),
+        plan.duration.as_secs(),
+        plan.episodes,
+        plan.eval_seed,
+        plan.base.actors,
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
+        plan.base.config.reward.discomfort_distance,
+    );
+    for (s, setting) in SETTINGS.iter().enumerate() {
+        md.push_str(&format!("### {}\n\n", setting.title));
+        md.push_str(
+            "| policy | success | person collisions | timeouts | time to goal | discomfort | CrowdNav discomfort |\n|---|---|---|---|---|---|---|\n",
+        );
+        for (algorithm, rows) in groups {
+            for row in rows {
+                md.push_str(&table_row(&row.label, &row.summaries[s]));
+            }
+            md.push_str(&format!(
+                "| {} mean (min–max) of {} seeds | {} | {} | {} | | | |\n",
+                name(*algorithm),
+                rows.len(),
+                spread(rows, s, "success_rate"),
+                spread(rows, s, "person_collision_rate"),
+                spread(rows, s, "timeout_rate"),
+            ));
+        }
+        for row in baselines {
+            md.push_str(&table_row(&row.label, &row.summaries[s]));
+        }
+        if setting.own_episodes {
+            for (method, success) in PUBLISHED {
+                md.push_str(&format!(
+                    "| {method} (published, full human states) | {:.1} | | | | | |\n",
+                    100.0 * success
+                ));
+            }
+        }
+        md.push('\n');
+    }
+    md.push_str(
+        "### Training\n\n| run | minutes to 90 % greedy success at the last stage |\n|---|---|\n",
+    );
+    for (algorithm, rows) in groups {
+        for (row, &seed) in rows.iter().zip(&plan.seeds) {
+            let run_dir = plan
+                .base
+                .config
+                .run
+                .runs_dir
+                .join(format!("results-{}-s{seed}", name(*algorithm)));
+            let minutes =
+                minutes_to_90(&run_dir).map_or("never".to_string(), |m| format!("{m:.1}"));
+            md.push_str(&format!("| {} | {minutes} |\n", row.label));
+        }
+    }
+    md.push('\n');
+    for (algorithm, _) in groups {
+        let figure = plan
+            .figures_dir
+            .join(format!("results-{}.png", name(*algorithm)));
+        md.push_str(&format!(
+            "![{0}: greedy success of each seed (thin) and their mean (bold)]({1})\n\n",
+            name(*algorithm),
+            figure.display()
+        ));
+    }
+    md
+}
+
+/// Replaces what lies between the markers of `file` with `markdown` (appends the markers when
+/// the file has none), atomically.
+fn write_between_markers(file: &Path, markdown: &str) -> Result<()> {
+    let text = match std::fs::read_to_string(file) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", file.display())),
+    };
+    let block = format!("{BEGIN}\n{markdown}{END}");
+    let updated = match (text.find(BEGIN), text.find(END)) {
+        (Some(begin), Some(end)) if end > begin => {
+            format!("{}{block}{}", &text[..begin], &text[end + END.len()..])
+        }
+        (None, None) => format!("{text}\n{block}\n"),
+        _ => bail!(
+            "{}: its results markers are broken (one without the other, or out of order); fix them by hand",
+            file.display()
+        ),
+    };
+    throng_shared::run::write_atomic(file, updated.as_bytes())
+        .with_context(|| format!("writing {}", file.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_generated_block_replaces_the_old_one_and_keeps_the_rest() {
+        let dir = std::env::temp_dir().join(format!("throng-results-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("RESULTS.md");
+        std::fs::write(&file, "# Results\n\nnarrative\n").unwrap();
+        write_between_markers(&file, "first table\n").unwrap();
+        write_between_markers(&file, "second table\n").unwrap();
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(text.starts_with("# Results\n\nnarrative\n"), "{text}");
+        assert!(
+            text.contains("second table") && !text.contains("first table"),
+            "{text}"
+        );
+        assert_eq!(text.matches(BEGIN).count(), 1);
+        std::fs::write(&file, format!("{END} then {BEGIN}")).unwrap();
+        let error = write_between_markers(&file, "x").unwrap_err().to_string();
+        assert!(error.contains("markers are broken"), "{error}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn rates_are_printed_with_their_intervals() {
+        let summary: Value = serde_json::json!({
+            "success_rate": 0.95,
+            "success_rate_ci95": [0.8883, 0.9785],
+            "mean_time_to_goal": null,
+        });
+        assert_eq!(rate(&summary, "success_rate"), "95.0 [88.8, 97.9]");
+        assert_eq!(time(&summary), "–");
+    }
+}
