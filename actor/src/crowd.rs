@@ -261,7 +261,6 @@ impl Crowd {
         }
         for a in 0..self.len() {
             let v = self.orca.velocity(
-                self.bodies[a],
                 a,
                 &self.bodies,
                 self.goal[a],

@@ -69,18 +69,18 @@ impl Orca {
         self.params.preferred_speed
     }
 
-    /// The new velocity of the pedestrian `me` among `others` (which may include `me`'s own
-    /// index `skip`, ignored) after a step of `dt`, heading for `goal` at `speed`.
+    /// The new velocity of body `index` of `bodies` (which avoids all the others) after a
+    /// step of `dt`, heading for `goal` at `speed`.
     pub fn velocity(
         &mut self,
-        me: Neighbour,
-        skip: usize,
-        others: &[Neighbour],
+        index: usize,
+        bodies: &[Neighbour],
         goal: Vec2,
         speed: f64,
         dt: f64,
         map: &StaticMap,
     ) -> Vec2 {
+        let me = bodies[index];
         self.lines.clear();
         self.wall_lines(me, map);
         let walls = self.lines.len();
@@ -88,16 +88,16 @@ impl Orca {
         // The nearest `max_neighbors` within range, nearest first.
         let range2 = self.params.neighbor_distance * self.params.neighbor_distance;
         self.nearest.clear();
-        for (i, other) in others.iter().enumerate() {
+        for (i, other) in bodies.iter().enumerate() {
             let d2 = (other.position - me.position).norm_squared();
-            if i != skip && d2 < range2 {
+            if i != index && d2 < range2 {
                 self.nearest.push((d2, i as u32));
             }
         }
         self.nearest.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         self.nearest.truncate(self.params.max_neighbors as usize);
         for k in 0..self.nearest.len() {
-            let other = others[self.nearest[k].1 as usize];
+            let other = bodies[self.nearest[k].1 as usize];
             let line = self.reciprocal_line(me, other, dt);
             self.lines.push(line);
         }
@@ -345,7 +345,6 @@ mod tests {
         let mut orca = solver();
         let me = body(0.0, 0.0, 0.0, 0.0);
         let v = orca.velocity(
-            me,
             0,
             &[me],
             Vec2::new(10.0, 0.0),
@@ -364,8 +363,8 @@ mod tests {
         let a = body(0.0, 0.0, 1.0, 0.0);
         let b = body(4.0, 0.01, -1.0, 0.0);
         let map = StaticMap::new(Vec::new());
-        let va = orca.velocity(a, 0, &[a, b], Vec2::new(10.0, 0.0), 1.0, 0.05, &map);
-        let vb = orca.velocity(b, 1, &[a, b], Vec2::new(-6.0, 0.01), 1.0, 0.05, &map);
+        let va = orca.velocity(0, &[a, b], Vec2::new(10.0, 0.0), 1.0, 0.05, &map);
+        let vb = orca.velocity(1, &[a, b], Vec2::new(-6.0, 0.01), 1.0, 0.05, &map);
         assert!(va.norm() <= 1.0 + 1e-9 && vb.norm() <= 1.0 + 1e-9);
         assert!(va.y.abs() > 1e-3 && vb.y.abs() > 1e-3, "{va} {vb}");
         // Reciprocity: they turn to opposite sides, and together their new relative velocity

@@ -126,7 +126,6 @@ impl OrcaRobot {
             });
         }
         let v = self.orca.velocity(
-            self.bodies[0],
             0,
             &self.bodies,
             env.goal(),

@@ -239,7 +239,7 @@ fn minutes_to_90(run_dir: &Path) -> Option<f64> {
         .iter()
         .filter(|r| r["kind"] == "learner" && r["updates"].as_u64() <= Some(updates))
         .filter_map(|r| r["wall"]["time_s"].as_f64())
-        .last()
+        .next_back()
         .map(|s| s / 60.0)
 }
 
