@@ -52,7 +52,7 @@ fn evaluate(run: &TestRun, policy: &str) -> Value {
 /// Trains `algorithm` for `rounds` lockstep rounds of seed `seed` on the trivial scenario and
 /// returns the (learned, random) success rates.
 fn learned_and_random_success(algorithm: &str, rounds: u32, seed: u64) -> (f64, f64) {
-    let mut small = SMALL
+    let small = SMALL
         .replace("[scenario]\npedestrians = 2\n", "")
         .replace("[dqn]\n", "[dqn]\nlearning_rate = 5e-4\n")
         .replace(
@@ -60,14 +60,6 @@ fn learned_and_random_success(algorithm: &str, rounds: u32, seed: u64) -> (f64, 
             "target_update_interval = 200",
         )
         .replace("envs = 2", "envs = 4");
-    if algorithm == "ddpg" {
-        // A faster actor and faster targets for DDPG; TD3 learns with its defaults (actor
-        // learning rate 3e-4, tau 0.005) and fails on seed 2 with these.
-        small = small.replace(
-            "[ddpg]\n",
-            "[ddpg]\nactor_learning_rate = 1e-3\ntau = 0.01\n",
-        );
-    }
     let toml = format!("{small}\n{TRIVIAL}rounds = {rounds}\n[run]\nalgorithm = \"{algorithm}\"\n");
     let run = TestRun::new(&format!("learn-{algorithm}-s{seed}"), &toml);
     let mut sup = run.spawn(
@@ -114,9 +106,9 @@ fn dqn_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
 }
 
 #[test]
-#[ignore = "DDPG does not learn this yet: greedy 0.00 on seed 1 after 240 rounds (2026-12-15); run with --ignored"]
+#[ignore = "DDPG with its defaults: greedy 1.00 / 1.00 / 0.54 on seeds 1-3 after 360 rounds (random 0.22; release, by hand, 2026-12-16): seed 3 is short of random + 0.4; run with --ignored"]
 fn ddpg_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
-    learns_on_every_seed("ddpg", 240);
+    learns_on_every_seed("ddpg", 360);
 }
 
 #[test]
