@@ -64,11 +64,6 @@ impl Orca {
         }
     }
 
-    /// The preferred speed, which is also every pedestrian's speed limit.
-    pub fn preferred_speed(&self) -> f64 {
-        self.params.preferred_speed
-    }
-
     /// The new velocity of body `index` of `bodies` (which avoids all the others) after a
     /// step of `dt`, heading for `goal` at `speed`.
     pub fn velocity(
