@@ -26,8 +26,8 @@ use burn::prelude::*;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::PortFactory as _;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 use serde::Serialize;
+use throng_shared::services::PubSubPort;
 
 use crate::env::Env;
 use crate::nstep::{Ending, NStepBuffer, Step};
@@ -130,7 +130,7 @@ impl ExplorationNoise {
 /// replay server could take in a bounded retry buffer.
 struct TransitionSender {
     publisher: Publisher<Ipc, TransitionBatch, ()>,
-    service: PortFactory<Ipc, TransitionBatch, ()>,
+    service: PubSubPort<TransitionBatch>,
     staging: Box<TransitionBatch>,
     retry: VecDeque<Box<TransitionBatch>>,
     retry_capacity: usize,
@@ -544,14 +544,13 @@ impl Actor {
             services::open_transitions(&node, ns, &self.config, self.identity.actor_id)?;
         let stopping = Arc::new(AtomicBool::new(false));
         let timeout = Duration::from_secs_f64(self.config.services.send_timeout);
-        let publisher =
-            services::transitions_publisher(&transitions, ns, stopping.clone(), timeout)?;
-        let weights_service = services::open_weights(&node, ns, &self.config)?;
+        let publisher = services::transitions_publisher(&transitions, stopping.clone(), timeout)?;
+        let weights_service = services::WEIGHTS.open(&node, ns, &self.config)?;
         let weights_sub = weights_service
             .subscriber_builder()
             .create()
             .context("subscribing to weights")?;
-        let episodes_service = services::open_episodes(&node, ns, &self.config)?;
+        let episodes_service = services::EPISODES.open(&node, ns, &self.config)?;
         let episodes = episodes_service
             .publisher_builder()
             .create()

@@ -103,11 +103,13 @@ pub fn evaluate_weights(
 /// The evaluator process: runs until SIGINT/SIGTERM.
 pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
     let node = ns.node("evaluator")?;
-    let weights_sub = services::open_weights(&node, ns, config)?
+    let weights_sub = services::WEIGHTS
+        .open(&node, ns, config)?
         .subscriber_builder()
         .create()
         .context("subscribing to weights")?;
-    let publisher = services::open_evaluations(&node, ns, config)?
+    let publisher = services::EVALUATIONS
+        .open(&node, ns, config)?
         .publisher_builder()
         .create()
         .context("publishing evaluations")?;

@@ -34,15 +34,18 @@ impl Status {
     /// Subscribes on `node`.
     pub fn new(node: &Node<Ipc>, ns: &RunNamespace, config: &Config) -> Result<Self> {
         Ok(Self {
-            replay_stats: services::open_replay_stats(node, ns, config)?
+            replay_stats: services::REPLAY_STATS
+                .open(node, ns, config)?
                 .subscriber_builder()
                 .create()
                 .context("subscribing to replay stats")?,
-            learner_status: services::open_learner_status(node, ns, config)?
+            learner_status: services::LEARNER_STATUS
+                .open(node, ns, config)?
                 .subscriber_builder()
                 .create()
                 .context("subscribing to learner status")?,
-            episodes: services::open_episodes(node, ns, config)?
+            episodes: services::EPISODES
+                .open(node, ns, config)?
                 .subscriber_builder()
                 .create()
                 .context("subscribing to episodes")?,

@@ -234,29 +234,35 @@ impl Learner {
         let node = ns.node("learner")?;
         let _janitor = Janitor::spawn(ns, "learner-janitor", Duration::from_millis(100));
         let (values, _) = self.agent.acting_weights();
-        let weights_pub = services::open_weights(&node, ns, &self.config)?
+        let weights_pub = services::WEIGHTS
+            .open(&node, ns, &self.config)?
             .publisher_builder()
             .initial_max_slice_len(values.len())
             .create()
             .context("publishing weights")?;
-        let priorities_pub = services::open_priorities(&node, ns, &self.config)?
+        let priorities_pub = services::PRIORITIES
+            .open(&node, ns, &self.config)?
             .publisher_builder()
             .initial_max_slice_len(MAX_PRIORITY_UPDATES)
             .create()
             .context("publishing priorities")?;
-        let episodes = services::open_episodes(&node, ns, &self.config)?
+        let episodes = services::EPISODES
+            .open(&node, ns, &self.config)?
             .subscriber_builder()
             .create()
             .context("subscribing to episodes")?;
-        let status_pub = services::open_learner_status(&node, ns, &self.config)?
+        let status_pub = services::LEARNER_STATUS
+            .open(&node, ns, &self.config)?
             .publisher_builder()
             .create()
             .context("publishing learner status")?;
-        let replay_stats = services::open_replay_stats(&node, ns, &self.config)?
+        let replay_stats = services::REPLAY_STATS
+            .open(&node, ns, &self.config)?
             .subscriber_builder()
             .create()
             .context("subscribing to replay stats")?;
-        let evaluations = services::open_evaluations(&node, ns, &self.config)?
+        let evaluations = services::EVALUATIONS
+            .open(&node, ns, &self.config)?
             .subscriber_builder()
             .create()
             .context("subscribing to evaluations")?;

@@ -69,9 +69,8 @@ fn publish(run_id: &str, actor: u32) {
         .expect("node");
     let service = services::open_transitions(&node, &ns, &config, actor).expect("service");
     let stopping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let publisher =
-        services::transitions_publisher(&service, &ns, stopping, Duration::from_secs(2))
-            .expect("publisher");
+    let publisher = services::transitions_publisher(&service, stopping, Duration::from_secs(2))
+        .expect("publisher");
     let mut streams = streams(actor, 1);
     let mut batch = empty_batch(actor, 1);
     use iceoryx2::prelude::PortFactory as _;

@@ -351,11 +351,13 @@ impl ReplayServer {
             .initial_max_slice_len(MAX_SAMPLE_BATCH)
             .create()
             .context("serving sample requests")?;
-        let priorities = services::open_priorities(&node, ns, &self.config)?
+        let priorities = services::PRIORITIES
+            .open(&node, ns, &self.config)?
             .subscriber_builder()
             .create()
             .context("subscribing to priorities")?;
-        let stats_publisher = services::open_replay_stats(&node, ns, &self.config)?
+        let stats_publisher = services::REPLAY_STATS
+            .open(&node, ns, &self.config)?
             .publisher_builder()
             .create()
             .context("publishing replay stats")?;

@@ -11,14 +11,17 @@
 //! safe overflow on (silently overwriting unread samples). The transitions path is lossless:
 //! safe overflow off, the publisher retries until delivered, and both ends count.
 
+use std::fmt::Debug;
+use std::marker::PhantomData;
 use std::path::PathBuf;
 
 use iceoryx2::config::Config as IoxConfig;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{publish_subscribe, request_response};
+use iceoryx2::service::builder::publish_subscribe::{self, PublishSubscribeOpenOrCreateError};
+use iceoryx2::service::port_factory::request_response;
 
-use crate::config::Config;
+use crate::config::{Config, ServicesConfig};
 use crate::wire::{
     EpisodeStats, EvaluationResult, LearnerStatus, PriorityUpdate, ReplayStats, SampleRequest,
     SampleResponseHeader, SampledTransition, TransitionBatch, WeightsHeader,
@@ -210,12 +213,50 @@ impl RunNamespace {
     }
 }
 
-fn service_name(ns: &RunNamespace, service: &str) -> Result<ServiceName, ServiceError> {
-    let full = ns.service_name(service);
-    ServiceName::new(&full).map_err(|e| ServiceError::Open {
+/// What a publish-subscribe service allows: ports, buffered samples, history, loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PubSubQos {
+    /// Publishers at once.
+    pub publishers: usize,
+    /// Subscribers at once.
+    pub subscribers: usize,
+    /// Samples a subscriber's buffer holds.
+    pub buffer: usize,
+    /// Samples a subscriber may hold borrowed at once.
+    pub borrowed: usize,
+    /// Samples a subscriber that connects late still receives.
+    pub history: usize,
+    /// A full buffer holds the publisher back (safe overflow off) instead of overwriting the
+    /// oldest unread sample.
+    pub lossless: bool,
+}
+
+/// A publish-subscribe service: its name in the run, payload `P`, user header `H` and QoS,
+/// declared once below and opened by every side with [`PubSub::open`].
+pub struct PubSub<P: ?Sized, H = ()> {
+    /// The name inside the run's namespace.
+    pub name: &'static str,
+    /// The QoS, from the run's `[services]` settings.
+    pub qos: fn(&ServicesConfig) -> PubSubQos,
+    _types: PhantomData<fn(&P) -> H>,
+}
+
+/// A port factory of a publish-subscribe service.
+pub type PubSubPort<P, H = ()> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, P, H>;
+
+/// The one call of iceoryx2's service builder: `name` inside the run's namespace.
+fn service_builder(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    name: &str,
+) -> Result<iceoryx2::service::builder::Builder<Ipc>, ServiceError> {
+    let full = ns.service_name(name);
+    let service_name = ServiceName::new(&full).map_err(|e| ServiceError::Open {
         service: full.clone(),
         message: format!("{e:?}"),
-    })
+    })?;
+    Ok(node.service_builder(&service_name))
 }
 
 fn open_error(ns: &RunNamespace, service: &str, e: impl std::fmt::Debug) -> ServiceError {
@@ -231,6 +272,68 @@ fn max_nodes(config: &Config) -> usize {
     2 * config.services.max_actors + 16
 }
 
+/// Both kinds of payload a publish-subscribe service carries: one value or a slice of them
+/// (iceoryx2 opens each through its own `open_or_create`).
+pub trait Payload<H: Debug + ZeroCopySend>: Debug + IceoryxSend {
+    /// Opens or creates the service `builder` describes.
+    fn open_or_create(
+        builder: publish_subscribe::Builder<Self, H, Ipc>,
+    ) -> Result<PubSubPort<Self, H>, PublishSubscribeOpenOrCreateError>;
+}
+
+impl<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend> Payload<H> for T {
+    fn open_or_create(
+        builder: publish_subscribe::Builder<T, H, Ipc>,
+    ) -> Result<PubSubPort<T, H>, PublishSubscribeOpenOrCreateError> {
+        builder.open_or_create()
+    }
+}
+
+impl<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend> Payload<H> for [T] {
+    fn open_or_create(
+        builder: publish_subscribe::Builder<[T], H, Ipc>,
+    ) -> Result<PubSubPort<[T], H>, PublishSubscribeOpenOrCreateError> {
+        builder.open_or_create()
+    }
+}
+
+impl<P: ?Sized + Payload<H>, H: Debug + ZeroCopySend> PubSub<P, H> {
+    /// Opens the service (or creates it, if this side is first).
+    pub fn open(
+        &self,
+        node: &Node<Ipc>,
+        ns: &RunNamespace,
+        config: &Config,
+    ) -> Result<PubSubPort<P, H>, ServiceError> {
+        self.open_named(node, ns, config, self.name)
+    }
+
+    /// Opens the service under `name` (one of a family, such as `transitions/3`).
+    fn open_named(
+        &self,
+        node: &Node<Ipc>,
+        ns: &RunNamespace,
+        config: &Config,
+        name: &str,
+    ) -> Result<PubSubPort<P, H>, ServiceError> {
+        let qos = (self.qos)(&config.services);
+        let builder = service_builder(node, ns, name)?
+            .publish_subscribe::<P>()
+            .user_header::<H>()
+            .max_publishers(qos.publishers)
+            .max_subscribers(qos.subscribers)
+            .max_nodes(max_nodes(config))
+            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_borrowed_samples(qos.borrowed)
+            .history_size(qos.history)
+            .enable_safe_overflow(!qos.lossless);
+        P::open_or_create(builder).map_err(|e| open_error(ns, name, e))
+    }
+}
+
+/// iceoryx2's default number of samples a subscriber may hold borrowed.
+const BORROWED: usize = 2;
+
 /// `transitions/<actor>`: actor → replay server, lossless with back-pressure.
 ///
 /// One service per actor: an iceoryx2 subscriber takes samples from its publishers in a fixed
@@ -238,24 +341,143 @@ fn max_nodes(config: &Config) -> usize {
 /// limiter), the first actor would get all the bandwidth and the others none. With one
 /// service each, the replay server reads them round-robin. Two publishers are allowed so that a
 /// restarted actor can open its service before its dead predecessor is cleaned up.
+pub const TRANSITIONS: PubSub<TransitionBatch> = PubSub {
+    name: "transitions",
+    qos: |s| PubSubQos {
+        publishers: 2,
+        subscribers: 2,
+        buffer: s.transitions_buffer,
+        borrowed: s.transitions_buffer,
+        history: 0,
+        lossless: true,
+    },
+    _types: PhantomData,
+};
+
+/// Opens `transitions/<actor>`.
 pub fn open_transitions(
     node: &Node<Ipc>,
     ns: &RunNamespace,
     config: &Config,
     actor: u32,
-) -> Result<publish_subscribe::PortFactory<Ipc, TransitionBatch, ()>, ServiceError> {
-    let name = format!("transitions/{actor}");
-    node.service_builder(&service_name(ns, &name)?)
-        .publish_subscribe::<TransitionBatch>()
-        .max_publishers(2)
-        .max_subscribers(2)
+) -> Result<PubSubPort<TransitionBatch>, ServiceError> {
+    let name = format!("{}/{actor}", TRANSITIONS.name);
+    TRANSITIONS.open_named(node, ns, config, &name)
+}
+
+/// `episodes`: actors → learner (and the supervisor), finished-episode statistics.
+pub const EPISODES: PubSub<EpisodeStats> = PubSub {
+    name: "episodes",
+    qos: |s| PubSubQos {
+        publishers: s.max_actors + 1,
+        subscribers: 4,
+        buffer: 4096,
+        borrowed: BORROWED,
+        history: 0,
+        lossless: true,
+    },
+    _types: PhantomData,
+};
+
+/// `weights`: learner → actors, history 1 so that a late or restarted actor gets the latest.
+/// Lossy: an actor only ever wants the newest weights.
+pub const WEIGHTS: PubSub<[f32], WeightsHeader> = PubSub {
+    name: "weights",
+    qos: |s| PubSubQos {
+        publishers: 1,
+        subscribers: s.max_actors + 4,
+        buffer: 1,
+        borrowed: BORROWED,
+        history: 1,
+        lossless: false,
+    },
+    _types: PhantomData,
+};
+
+/// `priorities`: learner → replay server, new priorities for sampled keys (lossless).
+pub const PRIORITIES: PubSub<[PriorityUpdate]> = PubSub {
+    name: "priorities",
+    qos: |_| PubSubQos {
+        publishers: 1,
+        subscribers: 1,
+        buffer: 64,
+        borrowed: BORROWED,
+        history: 0,
+        lossless: true,
+    },
+    _types: PhantomData,
+};
+
+/// The QoS of a service where only the newest sample matters (status counters).
+fn newest_only(_: &ServicesConfig) -> PubSubQos {
+    PubSubQos {
+        publishers: 1,
+        subscribers: 8,
+        buffer: 1,
+        borrowed: BORROWED,
+        history: 1,
+        lossless: false,
+    }
+}
+
+/// `replay-stats`: replay server → anyone, its counters; only the newest matters.
+pub const REPLAY_STATS: PubSub<ReplayStats> = PubSub {
+    name: "replay-stats",
+    qos: newest_only,
+    _types: PhantomData,
+};
+
+/// `learner-status`: learner → anyone, its progress; only the newest matters.
+pub const LEARNER_STATUS: PubSub<LearnerStatus> = PubSub {
+    name: "learner-status",
+    qos: newest_only,
+    _types: PhantomData,
+};
+
+/// `evaluations`: evaluator → learner, greedy evaluation results (lossless, rare).
+pub const EVALUATIONS: PubSub<EvaluationResult> = PubSub {
+    name: "evaluations",
+    qos: |_| PubSubQos {
+        publishers: 1,
+        subscribers: 4,
+        buffer: 64,
+        borrowed: BORROWED,
+        history: 0,
+        lossless: true,
+    },
+    _types: PhantomData,
+};
+
+/// The `sample` service's port factory.
+pub type SamplePort = request_response::PortFactory<
+    Ipc,
+    SampleRequest,
+    (),
+    [SampledTransition],
+    SampleResponseHeader,
+>;
+
+/// `sample`: learner → replay server → learner, the one request-response service: a learner
+/// keeps up to [`MAX_REQUESTS_IN_FLIGHT`] requests open, each answered by one batch; nothing
+/// is overwritten either way.
+pub fn open_sample(
+    node: &Node<Ipc>,
+    ns: &RunNamespace,
+    config: &Config,
+) -> Result<SamplePort, ServiceError> {
+    const NAME: &str = "sample";
+    service_builder(node, ns, NAME)?
+        .request_response::<SampleRequest, [SampledTransition]>()
+        .response_user_header::<SampleResponseHeader>()
+        .max_servers(1)
+        .max_clients(2)
         .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(config.services.transitions_buffer)
-        .subscriber_max_borrowed_samples(config.services.transitions_buffer)
-        .history_size(0)
-        .enable_safe_overflow(false)
+        .max_active_requests_per_client(MAX_REQUESTS_IN_FLIGHT)
+        .max_response_buffer_size(1)
+        .enable_safe_overflow_for_requests(false)
+        .enable_safe_overflow_for_responses(false)
         .open_or_create()
-        .map_err(|e| open_error(ns, &name, e))
+        .map_err(|e| open_error(ns, NAME, e))
 }
 
 /// Retries of a blocked transitions send that only yield before each retry sleeps.
@@ -269,8 +491,7 @@ const BACKPRESSURE_SLEEP: std::time::Duration = std::time::Duration::from_micros
 /// server that no longer takes data in. A SIGINT/SIGTERM that arrives while a send waits sets
 /// `stopping` (see [`stop_requested`]).
 pub fn transitions_publisher(
-    service: &publish_subscribe::PortFactory<Ipc, TransitionBatch, ()>,
-    ns: &RunNamespace,
+    service: &PubSubPort<TransitionBatch>,
     stopping: std::sync::Arc<std::sync::atomic::AtomicBool>,
     timeout: std::time::Duration,
 ) -> Result<iceoryx2::port::publisher::Publisher<Ipc, TransitionBatch, ()>, ServiceError> {
@@ -296,7 +517,10 @@ pub fn transitions_publisher(
             BackpressureAction::Retry
         })
         .create()
-        .map_err(|e| open_error(ns, "transitions", e))
+        .map_err(|e| ServiceError::Open {
+            service: service.name().as_str().to_string(),
+            message: format!("{e:?}"),
+        })
 }
 
 /// Whether iceoryx2's handler caught SIGINT/SIGTERM since the last look. The signal is consumed
@@ -333,145 +557,6 @@ pub fn send_retrying<T: std::fmt::Debug + Copy + ZeroCopySend>(
             other => return other,
         }
     }
-}
-
-/// `episodes`: actors → learner (and the supervisor), finished-episode statistics.
-pub fn open_episodes(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<publish_subscribe::PortFactory<Ipc, EpisodeStats, ()>, ServiceError> {
-    node.service_builder(&service_name(ns, "episodes")?)
-        .publish_subscribe::<EpisodeStats>()
-        .max_publishers(config.services.max_actors + 1)
-        .max_subscribers(4)
-        .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(4096)
-        .history_size(0)
-        .enable_safe_overflow(false)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "episodes", e))
-}
-
-/// `weights`: learner → actors, history 1 so that a late or restarted actor gets the latest.
-/// Safe overflow stays on here: an actor only ever wants the newest weights.
-pub fn open_weights(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<publish_subscribe::PortFactory<Ipc, [f32], WeightsHeader>, ServiceError> {
-    node.service_builder(&service_name(ns, "weights")?)
-        .publish_subscribe::<[f32]>()
-        .user_header::<WeightsHeader>()
-        .max_publishers(1)
-        .max_subscribers(config.services.max_actors + 4)
-        .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "weights", e))
-}
-
-/// `sample`: learner → replay server → learner.
-pub fn open_sample(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<
-    request_response::PortFactory<
-        Ipc,
-        SampleRequest,
-        (),
-        [SampledTransition],
-        SampleResponseHeader,
-    >,
-    ServiceError,
-> {
-    node.service_builder(&service_name(ns, "sample")?)
-        .request_response::<SampleRequest, [SampledTransition]>()
-        .response_user_header::<SampleResponseHeader>()
-        .max_servers(1)
-        .max_clients(2)
-        .max_nodes(max_nodes(config))
-        .max_active_requests_per_client(MAX_REQUESTS_IN_FLIGHT)
-        .max_response_buffer_size(1)
-        .enable_safe_overflow_for_requests(false)
-        .enable_safe_overflow_for_responses(false)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "sample", e))
-}
-
-/// `priorities`: learner → replay server, new priorities for sampled keys (lossless).
-pub fn open_priorities(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<publish_subscribe::PortFactory<Ipc, [PriorityUpdate], ()>, ServiceError> {
-    node.service_builder(&service_name(ns, "priorities")?)
-        .publish_subscribe::<[PriorityUpdate]>()
-        .max_publishers(1)
-        .max_subscribers(1)
-        .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(64)
-        .history_size(0)
-        .enable_safe_overflow(false)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "priorities", e))
-}
-
-/// `replay-stats`: replay server → anyone, its counters; only the newest matters.
-pub fn open_replay_stats(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<publish_subscribe::PortFactory<Ipc, ReplayStats, ()>, ServiceError> {
-    node.service_builder(&service_name(ns, "replay-stats")?)
-        .publish_subscribe::<ReplayStats>()
-        .max_publishers(1)
-        .max_subscribers(8)
-        .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "replay-stats", e))
-}
-
-/// `learner-status`: learner → anyone, its progress; only the newest matters.
-pub fn open_learner_status(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<publish_subscribe::PortFactory<Ipc, LearnerStatus, ()>, ServiceError> {
-    node.service_builder(&service_name(ns, "learner-status")?)
-        .publish_subscribe::<LearnerStatus>()
-        .max_publishers(1)
-        .max_subscribers(8)
-        .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(1)
-        .history_size(1)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "learner-status", e))
-}
-
-/// `evaluations`: evaluator → learner, greedy evaluation results (lossless, rare).
-pub fn open_evaluations(
-    node: &Node<Ipc>,
-    ns: &RunNamespace,
-    config: &Config,
-) -> Result<publish_subscribe::PortFactory<Ipc, EvaluationResult, ()>, ServiceError> {
-    node.service_builder(&service_name(ns, "evaluations")?)
-        .publish_subscribe::<EvaluationResult>()
-        .max_publishers(1)
-        .max_subscribers(4)
-        .max_nodes(max_nodes(config))
-        .subscriber_max_buffer_size(64)
-        .history_size(0)
-        .enable_safe_overflow(false)
-        .open_or_create()
-        .map_err(|e| open_error(ns, "evaluations", e))
 }
 
 /// Removes the run's remaining iceoryx2 files when no process of the run is alive any more.
@@ -615,6 +700,26 @@ mod tests {
         std::fs::write(&file, b"x").unwrap();
         assert!(RunNamespace::secure_dir(&file).is_err());
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_refused_open_names_the_service_of_the_family() {
+        let ns = RunNamespace::new(&format!("svc-test-{}", std::process::id())).unwrap();
+        let node = ns.quiet_node("svc-test").unwrap();
+        let mut config = Config::default();
+        config.services.transitions_buffer = 4;
+        let created = open_transitions(&node, &ns, &config, 3).unwrap();
+        assert_eq!(
+            created.name().as_str(),
+            ns.service_name("transitions/3").as_str()
+        );
+        // A second side asking for more than the creator allowed is refused, by full name.
+        config.services.transitions_buffer = 64;
+        let err = open_transitions(&node, &ns, &config, 3).err().unwrap();
+        let expected = format!("`throng/{}/transitions/3`", ns.run_id());
+        assert!(err.to_string().contains(&expected), "{err}");
+        drop((created, node));
+        remove_run_files_if_last(&ns);
     }
 
     #[test]

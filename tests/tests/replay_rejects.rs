@@ -53,7 +53,6 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     let service = services::open_transitions(&node, &ns, &config, 0).expect("transitions/0");
     let publisher = services::transitions_publisher(
         &service,
-        &ns,
         Arc::new(AtomicBool::new(false)),
         Duration::from_secs(2),
     )
