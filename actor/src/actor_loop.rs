@@ -26,7 +26,6 @@ use burn::prelude::*;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::PortFactory as _;
-use serde::Serialize;
 use throng_shared::services::PubSubPort;
 
 use crate::env::Env;
@@ -35,7 +34,7 @@ use crate::policy::{LearnedNetwork, argmax};
 use crate::robot::Command;
 use throng_shared::config::{ActionNoise, Algorithm, Config, EpsilonSchedule};
 use throng_shared::network::{ObservationBatch, device, project_action};
-use throng_shared::run::{CounterFile, RunDir};
+use throng_shared::run::{ActorReport, CounterFile, Role, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
 use throng_shared::weights;
@@ -53,45 +52,6 @@ pub struct ActorIdentity {
     pub actors: u32,
     /// Distinguishes restarts of the same actor (restarts its batch sequence).
     pub incarnation: u64,
-}
-
-/// The counters an actor reports (and writes to `reports/actor-<id>.json` at exit).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct ActorReport {
-    /// The actor.
-    pub actor_id: u32,
-    /// Its incarnation.
-    pub incarnation: u64,
-    /// Environment steps taken.
-    pub env_steps: u64,
-    /// Episodes finished.
-    pub episodes: u64,
-    /// Episodes that reached the waypoint.
-    pub successes: u64,
-    /// Transitions handed to the transitions service (sealed into numbered batches).
-    pub transitions_sent: u64,
-    /// Batches sealed.
-    pub batches_sent: u64,
-    /// Transitions dropped because the retry buffer overflowed while no replay server listened.
-    pub transitions_dropped: u64,
-    /// Weights versions loaded.
-    pub weights_loaded: u64,
-    /// Weights messages refused (wrong layout, length or checksum).
-    pub weights_rejected: u64,
-    /// The version acting at exit.
-    pub weights_version: u64,
-    /// Mean number of versions the acting weights were behind when new ones were pulled.
-    pub mean_weights_lag: f64,
-    /// Seconds spent blocked sending (back-pressure).
-    pub send_wait: f64,
-    /// Env steps per second over the run.
-    pub steps_per_second: f64,
-    /// Lockstep rounds completed.
-    pub rounds: u64,
-    /// Env steps whose transitions were never sent: the steps pending in the n-step buffers
-    /// when a lockstep run ended (its last round was complete without them). Asynchronous
-    /// actors send those at exit, truncated. env_steps = transitions_sent + this.
-    pub transitions_held_at_exit: u64,
 }
 
 /// The exploration noise of one environment (Gaussian, or Ornstein–Uhlenbeck's state), in
@@ -537,7 +497,7 @@ impl Actor {
     /// Runs until SIGINT/SIGTERM (or, in lockstep mode, the configured rounds), then flushes
     /// what it holds and writes its report.
     pub fn run(mut self, ns: &RunNamespace) -> Result<ActorReport> {
-        let name = format!("actor-{}", self.identity.actor_id);
+        let name = Role::Actor(self.identity.actor_id).to_string();
         let node = ns.node(&name)?;
         let _janitor = Janitor::spawn(ns, &format!("{name}-janitor"), Duration::from_millis(50));
         let transitions =
@@ -697,10 +657,10 @@ impl Actor {
         } else {
             0.0
         };
-        let name = format!("actor-{}", self.identity.actor_id);
+        let role = Role::Actor(self.identity.actor_id);
         self.run_dir
-            .write_report(&name, &self.report)
-            .with_context(|| format!("writing {}", self.run_dir.report_file(&name).display()))?;
+            .write_report(role, &self.report)
+            .with_context(|| format!("writing {}", self.run_dir.report_file(role).display()))?;
         tracing::info!(
             env_steps = self.report.env_steps,
             sent = self.report.transitions_sent,

@@ -14,6 +14,7 @@ use serde::Serialize;
 use crate::env::Env;
 use crate::policy::Policy;
 use throng_shared::config::Config;
+use throng_shared::run::EvalSummary;
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::wire::Outcome;
 
@@ -38,60 +39,6 @@ pub struct EpisodeResult {
     pub danger_gap_sum: f64,
     /// Steps.
     pub steps: u32,
-}
-
-/// The table `actor eval` prints.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EvalSummary {
-    /// What was evaluated.
-    pub policy: String,
-    /// The scenario.
-    pub scenario: String,
-    /// Pedestrians per episode.
-    pub pedestrians: usize,
-    /// How they move ("social_force" or "orca").
-    pub crowd: String,
-    /// Whether they see the robot.
-    pub robot_visible: bool,
-    /// Episodes.
-    pub episodes: usize,
-    /// The evaluation seed.
-    pub seed: u64,
-    /// Share that reached the waypoint.
-    pub success_rate: f64,
-    /// Its 95 % confidence interval (Wilson).
-    pub success_rate_ci95: [f64; 2],
-    /// Share that ended in a collision with a person (both kinds).
-    pub person_collision_rate: f64,
-    /// Its 95 % confidence interval (Wilson).
-    pub person_collision_rate_ci95: [f64; 2],
-    /// … of which the robot ran into the person.
-    pub robot_at_fault_rate: f64,
-    /// … of which a person walked into a still or retreating robot.
-    pub struck_from_behind_rate: f64,
-    /// Share that hit a wall or obstacle.
-    pub wall_collision_rate: f64,
-    /// Share that ran out of time.
-    pub timeout_rate: f64,
-    /// Its 95 % confidence interval (Wilson).
-    pub timeout_rate_ci95: [f64; 2],
-    /// Mean seconds to the waypoint, over successes.
-    pub mean_time_to_goal: Option<f64>,
-    /// Its 95 % confidence interval (percentile bootstrap over the successes).
-    pub mean_time_to_goal_ci95: Option<[f64; 2]>,
-    /// Mean undiscounted return.
-    pub mean_return: f64,
-    /// Share of all steps with a person's edge within the discomfort distance.
-    pub discomfort_frequency: f64,
-    /// CrowdNav's discomfort: the share of all steps with a person's edge within 0.2 m.
-    pub danger_frequency: f64,
-    /// CrowdNav's "average min separate distance in danger": the mean smallest gap over
-    /// those steps.
-    pub mean_gap_in_danger: Option<f64>,
-    /// Mean over episodes (with people) of the smallest edge gap to a person.
-    pub mean_min_gap: Option<f64>,
-    /// Mean path length over successes.
-    pub mean_path_length: Option<f64>,
 }
 
 /// Runs one episode of `seed` under `policy`.
@@ -274,65 +221,6 @@ fn name_of(value: impl Serialize) -> String {
         .ok()
         .and_then(|v| v.as_str().map(str::to_string))
         .unwrap_or_default()
-}
-
-impl EvalSummary {
-    /// The table as text.
-    pub fn table(&self) -> String {
-        let opt =
-            |v: Option<f64>, unit: &str| v.map_or("-".to_string(), |v| format!("{v:.2} {unit}"));
-        let pct = |v: f64| format!("{:.1}%", 100.0 * v);
-        let pct_ci = |v: f64, [lo, hi]: [f64; 2]| {
-            format!("{} [{:.1}, {:.1}]", pct(v), 100.0 * lo, 100.0 * hi)
-        };
-        let time = match (self.mean_time_to_goal, self.mean_time_to_goal_ci95) {
-            (Some(t), Some([lo, hi])) => format!("{t:.2} s [{lo:.2}, {hi:.2}]"),
-            _ => "-".to_string(),
-        };
-        let rows = [
-            (
-                "success rate",
-                pct_ci(self.success_rate, self.success_rate_ci95),
-            ),
-            (
-                "person collisions",
-                pct_ci(self.person_collision_rate, self.person_collision_rate_ci95),
-            ),
-            ("  robot at fault", pct(self.robot_at_fault_rate)),
-            ("  struck from behind", pct(self.struck_from_behind_rate)),
-            ("wall collisions", pct(self.wall_collision_rate)),
-            (
-                "timeouts",
-                pct_ci(self.timeout_rate, self.timeout_rate_ci95),
-            ),
-            ("mean time to goal", time),
-            ("mean return", format!("{:.2}", self.mean_return)),
-            ("discomfort frequency", pct(self.discomfort_frequency)),
-            ("  within 0.2 m (CrowdNav)", pct(self.danger_frequency)),
-            ("  mean gap there", opt(self.mean_gap_in_danger, "m")),
-            ("mean minimum gap", opt(self.mean_min_gap, "m")),
-            ("mean path length", opt(self.mean_path_length, "m")),
-        ];
-        let mut out = format!(
-            "policy {} | scenario {} | {} pedestrians ({}, robot {}) | {} episodes | seed {}\n",
-            self.policy,
-            self.scenario,
-            self.pedestrians,
-            self.crowd,
-            if self.robot_visible {
-                "visible"
-            } else {
-                "invisible"
-            },
-            self.episodes,
-            self.seed
-        );
-        for (name, value) in rows {
-            out.push_str(&format!("  {name:<26} {value:>22}\n"));
-        }
-        out.push_str("  [95 % confidence intervals: Wilson for rates, bootstrap for means]\n");
-        out
-    }
 }
 
 #[cfg(test)]

@@ -16,6 +16,7 @@ use crate::eval::{EpisodeResult, episode_seed, summarize};
 use crate::policy::{LearnedNetwork, LearnedPolicy};
 use throng_shared::config::Config;
 use throng_shared::network::device;
+use throng_shared::run::Role;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::weights;
 use throng_shared::wire::{EvaluationResult, WeightsHeader};
@@ -102,7 +103,7 @@ pub fn evaluate_weights(
 
 /// The evaluator process: runs until SIGINT/SIGTERM.
 pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
-    let node = ns.node("evaluator")?;
+    let node = ns.node(&Role::Evaluator.to_string())?;
     let weights_sub = services::WEIGHTS
         .open(&node, ns, config)?
         .subscriber_builder()

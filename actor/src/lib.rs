@@ -27,7 +27,7 @@ pub mod robot;
 pub mod scenario;
 pub mod tune;
 
-pub use actor_loop::{Actor, ActorIdentity, ActorReport};
+pub use actor_loop::{Actor, ActorIdentity};
 pub use crowd::Crowd;
 pub use env::Env;
 pub use laser::Laser;

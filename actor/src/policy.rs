@@ -13,6 +13,9 @@ use crate::robot::{ActionGrid, Command};
 use burn::prelude::*;
 use throng_shared::config::{Algorithm, BaselineConfig, Config, RobotConfig};
 use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
+use throng_shared::run::checkpoint::{
+    CHECKPOINTS_DIR, MANIFEST, POLICY_FILE, is_complete, newest_complete_with,
+};
 use throng_shared::seed::Rng;
 use throng_shared::weights;
 
@@ -325,19 +328,11 @@ pub fn find_policy_file(path: &std::path::Path) -> Option<std::path::PathBuf> {
     if path.is_file() {
         return Some(path.to_path_buf());
     }
-    let direct = path.join("policy.weights");
-    let complete = path.join("DONE").is_file() || !path.join("MANIFEST").exists();
-    if direct.is_file() && complete {
+    let direct = path.join(POLICY_FILE);
+    if direct.is_file() && (is_complete(path) || !path.join(MANIFEST).exists()) {
         return Some(direct);
     }
-    let mut checkpoints: Vec<std::path::PathBuf> = std::fs::read_dir(path.join("checkpoints"))
-        .ok()?
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| p.join("DONE").is_file() && p.join("policy.weights").is_file())
-        .collect();
-    checkpoints.sort();
-    checkpoints.pop().map(|p| p.join("policy.weights"))
+    newest_complete_with(&path.join(CHECKPOINTS_DIR), POLICY_FILE).map(|dir| dir.join(POLICY_FILE))
 }
 
 /// Loads the learned policy at `path` for evaluation under `config` (whose laser must match

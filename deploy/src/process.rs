@@ -12,36 +12,12 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use throng_shared::run::Role;
 
 /// Consecutive quick crashes after which a child is not restarted again.
 pub const RESTART_LIMIT: u32 = 5;
 /// A child that ran this long before crashing resets its backoff.
 const STABLE_AFTER: Duration = Duration::from_secs(30);
-
-/// What a child is in the run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    /// The replay server.
-    Replay,
-    /// The learner.
-    Learner,
-    /// Actor `i`.
-    Actor(u32),
-    /// The greedy evaluator.
-    Evaluator,
-}
-
-impl Role {
-    /// The name in logs and reports.
-    pub fn name(&self) -> String {
-        match self {
-            Role::Replay => "replay-server".into(),
-            Role::Learner => "learner".into(),
-            Role::Actor(i) => format!("actor-{i}"),
-            Role::Evaluator => "evaluator".into(),
-        }
-    }
-}
 
 /// A child and its history.
 pub struct Process {
@@ -116,10 +92,10 @@ impl Process {
                 Ok(())
             });
         }
-        let child = command.spawn().with_context(|| {
-            format!("starting {} ({})", self.role.name(), self.program.display())
-        })?;
-        tracing::info!(pid = child.id(), "started {}", self.role.name());
+        let child = command
+            .spawn()
+            .with_context(|| format!("starting {} ({})", self.role, self.program.display()))?;
+        tracing::info!(pid = child.id(), "started {}", self.role);
         self.child = Some(child);
         self.started = Instant::now();
         self.restart_at = None;
@@ -202,7 +178,7 @@ impl Process {
                 return Ok(Some(status));
             }
             if Instant::now() >= deadline || forced() {
-                tracing::warn!("{} did not stop in time: killing it", self.role.name());
+                tracing::warn!("{} did not stop in time: killing it", self.role);
                 let _ = child.kill();
                 let status = child.wait().context("reaping a killed child")?;
                 self.child = None;

@@ -11,9 +11,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use serde_json::Value;
 use throng_shared::config::Algorithm;
-use throng_shared::run::RunDir;
+use throng_shared::run::{EvalSummary, Record, Role, RunDir, read_metrics};
 
 use crate::supervisor::{self, Launch};
 
@@ -91,7 +90,7 @@ pub struct Plan {
 /// One evaluated policy: its label and one `actor eval --json` summary per setting.
 struct Row {
     label: String,
-    summaries: Vec<Value>,
+    summaries: Vec<EvalSummary>,
 }
 
 /// Runs the plan: training (where not done yet), evaluation, figures, RESULTS.md.
@@ -139,7 +138,7 @@ fn train(plan: &Plan, algorithm: Algorithm, seed: u64) -> Result<RunDir> {
     config.run.seed = seed;
     let run_id = format!("results-{}-s{seed}", name(algorithm));
     let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
-    if run_dir.report_file("learner").exists() {
+    if run_dir.report_file(Role::Learner).exists() {
         eprintln!("results: {run_id} is trained already; evaluating it");
         return Ok(run_dir);
     }
@@ -221,79 +220,65 @@ fn figure(plan: &Plan, algorithm: Algorithm, run_dirs: &[PathBuf]) -> Result<()>
 /// Minutes from the start of a run to its first greedy evaluation with ≥ 90 % success at its
 /// last curriculum stage's crowd (None if it never got there).
 fn minutes_to_90(run_dir: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(run_dir.join("metrics.jsonl")).ok()?;
-    let records: Vec<Value> = text
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
-    let evals = records.iter().filter(|r| r["kind"] == "eval");
-    let most = evals
-        .clone()
-        .filter_map(|r| r["eval/pedestrians"].as_u64())
-        .max()?;
+    let (records, _) = read_metrics(&run_dir.join("metrics.jsonl")).ok()?;
+    let evals = records.iter().filter_map(|r| match r {
+        Record::Eval(e) => Some(e),
+        _ => None,
+    });
+    let most = evals.clone().map(|e| e.pedestrians).max()?;
     let updates = evals
-        .filter(|r| r["eval/pedestrians"].as_u64() == Some(most))
-        .find(|r| r["eval/success_rate"].as_f64().is_some_and(|s| s >= 0.9))?["updates"]
-        .as_u64()?;
+        .filter(|e| e.pedestrians == most)
+        .find(|e| e.success_rate >= 0.9)?
+        .updates;
     records
         .iter()
-        .filter(|r| r["kind"] == "learner" && r["updates"].as_u64() <= Some(updates))
-        .filter_map(|r| r["wall"]["time_s"].as_f64())
+        .filter_map(|r| match r {
+            Record::Learner(l) if l.updates <= updates => Some(l.wall.time_s / 60.0),
+            _ => None,
+        })
         .next_back()
-        .map(|s| s / 60.0)
 }
 
-fn rate(summary: &Value, key: &str) -> String {
-    let value = summary[key].as_f64().unwrap_or(f64::NAN);
-    let ci = &summary[format!("{key}_ci95")];
-    match (ci[0].as_f64(), ci[1].as_f64()) {
-        (Some(lo), Some(hi)) => format!(
-            "{:.1} [{:.1}, {:.1}]",
-            100.0 * value,
-            100.0 * lo,
-            100.0 * hi
-        ),
-        _ => format!("{:.1}", 100.0 * value),
-    }
+/// A rate in % with its 95 % interval.
+fn rate(value: f64, [lo, hi]: [f64; 2]) -> String {
+    format!(
+        "{:.1} [{:.1}, {:.1}]",
+        100.0 * value,
+        100.0 * lo,
+        100.0 * hi
+    )
 }
 
-fn time(summary: &Value) -> String {
-    let ci = &summary["mean_time_to_goal_ci95"];
-    match (
-        summary["mean_time_to_goal"].as_f64(),
-        ci[0].as_f64(),
-        ci[1].as_f64(),
-    ) {
-        (Some(t), Some(lo), Some(hi)) => format!("{t:.2} [{lo:.2}, {hi:.2}]"),
+fn time(summary: &EvalSummary) -> String {
+    match (summary.mean_time_to_goal, summary.mean_time_to_goal_ci95) {
+        (Some(t), Some([lo, hi])) => format!("{t:.2} [{lo:.2}, {hi:.2}]"),
         _ => "–".to_string(),
     }
 }
 
-fn percent(summary: &Value, key: &str) -> String {
-    summary[key]
-        .as_f64()
-        .map_or("–".to_string(), |v| format!("{:.1}", 100.0 * v))
+fn percent(value: f64) -> String {
+    format!("{:.1}", 100.0 * value)
 }
 
 /// One table row of `summary`.
-fn table_row(label: &str, summary: &Value) -> String {
+fn table_row(label: &str, summary: &EvalSummary) -> String {
     format!(
         "| {label} | {} | {} | {} | {} | {} | {} |\n",
-        rate(summary, "success_rate"),
-        rate(summary, "person_collision_rate"),
-        rate(summary, "timeout_rate"),
+        rate(summary.success_rate, summary.success_rate_ci95),
+        rate(
+            summary.person_collision_rate,
+            summary.person_collision_rate_ci95
+        ),
+        rate(summary.timeout_rate, summary.timeout_rate_ci95),
         time(summary),
-        percent(summary, "discomfort_frequency"),
-        percent(summary, "danger_frequency"),
+        percent(summary.discomfort_frequency),
+        percent(summary.danger_frequency),
     )
 }
 
-/// Mean and min–max of `key` over `rows`' summaries of setting `s`.
-fn spread(rows: &[Row], s: usize, key: &str) -> String {
-    let values: Vec<f64> = rows
-        .iter()
-        .filter_map(|r| r.summaries[s][key].as_f64())
-        .collect();
+/// Mean and min–max of `field` over `rows`' summaries of setting `s`.
+fn spread(rows: &[Row], s: usize, field: fn(&EvalSummary) -> f64) -> String {
+    let values: Vec<f64> = rows.iter().map(|r| field(&r.summaries[s])).collect();
     if values.is_empty() {
         return "–".to_string();
     }
@@ -349,9 +334,9 @@ fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> S
                 "| {} mean (min–max) of {} seeds | {} | {} | {} | | | |\n",
                 name(*algorithm),
                 rows.len(),
-                spread(rows, s, "success_rate"),
-                spread(rows, s, "person_collision_rate"),
-                spread(rows, s, "timeout_rate"),
+                spread(rows, s, |e| e.success_rate),
+                spread(rows, s, |e| e.person_collision_rate),
+                spread(rows, s, |e| e.timeout_rate),
             ));
         }
         for row in baselines {
@@ -447,12 +432,6 @@ mod tests {
 
     #[test]
     fn rates_are_printed_with_their_intervals() {
-        let summary: Value = serde_json::json!({
-            "success_rate": 0.95,
-            "success_rate_ci95": [0.8883, 0.9785],
-            "mean_time_to_goal": null,
-        });
-        assert_eq!(rate(&summary, "success_rate"), "95.0 [88.8, 97.9]");
-        assert_eq!(time(&summary), "–");
+        assert_eq!(rate(0.95, [0.8883, 0.9785]), "95.0 [88.8, 97.9]");
     }
 }

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use throng_shared::run::RunDir;
+use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role, RunDir};
 
 use crate::supervisor::{self, Launch};
 
@@ -63,23 +63,20 @@ pub fn experiment(
 /// The rates of a finished run, from its processes' reports.
 fn measure(launch: &Launch, duration: Duration) -> Result<Row> {
     let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
-    let report = |name: &str| -> Result<serde_json::Value> {
-        let path = run_dir.report_file(name);
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-    };
-    let field = |v: &serde_json::Value, key: &str| v[key].as_u64().unwrap_or(0) as f64;
     let mut env_steps = 0.0;
     for i in 0..launch.actors {
-        env_steps += field(&report(&format!("actor-{i}"))?, "env_steps");
+        env_steps += run_dir
+            .read_report::<ActorReport>(Role::Actor(i))?
+            .env_steps as f64;
     }
+    let replay: ReplayReport = run_dir.read_report(Role::ReplayServer)?;
+    let learner: LearnerReport = run_dir.read_report(Role::Learner)?;
     let secs = duration.as_secs_f64();
     Ok(Row {
         actors: launch.actors,
         env_steps_per_s: env_steps / secs,
-        ingested_per_s: field(&report("replay-server")?, "received") / secs,
-        updates_per_s: field(&report("learner")?, "updates") / secs,
+        ingested_per_s: replay.received as f64 / secs,
+        updates_per_s: learner.updates as f64 / secs,
     })
 }
 

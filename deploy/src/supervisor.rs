@@ -15,10 +15,10 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::*;
 use throng_shared::config::Config;
-use throng_shared::run::RunDir;
+use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Report, Role, RunDir};
 use throng_shared::services::{self, Ipc, RunNamespace};
 
-use crate::process::{Check, Process, Role};
+use crate::process::{Check, Process};
 use crate::signals;
 use crate::status::Status;
 
@@ -153,7 +153,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
                     // round's inputs died with it): end the run now rather than wait forever.
                     failure = Some(format!(
                         "{} exited with {status} during a lockstep run, which cannot resume a round; stopping (see {})",
-                        child.role.name(),
+                        child.role,
                         child.log().display()
                     ));
                 }
@@ -161,14 +161,14 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
                     any_crashed = true;
                     tracing::warn!(
                         "{} exited with {status}: restarting it (see {})",
-                        child.role.name(),
+                        child.role,
                         child.log().display()
                     );
                 }
                 Check::GaveUp(status) => {
                     failure = Some(format!(
                         "{} kept crashing (last: {status}); see {}",
-                        child.role.name(),
+                        child.role,
                         child.log().display()
                     ));
                 }
@@ -242,12 +242,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
 
 fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Result<Vec<Process>> {
     let bin = |name: &str| launch.bin_dir.join(name);
-    let log = |role: &Role| {
-        run_dir
-            .root()
-            .join("logs")
-            .join(format!("{}.log", role.name()))
-    };
+    let log = |role: &Role| run_dir.root().join("logs").join(format!("{}.log", role));
     let common = vec![
         "--run-id".to_string(),
         launch.run_id.clone(),
@@ -258,10 +253,10 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
     let mut replay_args = common.clone();
     replay_args.extend(["--actors".into(), launch.actors.to_string()]);
     children.push(Process::new(
-        Role::Replay,
+        Role::ReplayServer,
         bin("replay-server"),
         replay_args,
-        log(&Role::Replay),
+        log(&Role::ReplayServer),
     ));
     let mut learner_args = vec!["run".to_string()];
     learner_args.extend(common.clone());
@@ -307,9 +302,9 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
 
 /// Writes `processes.json`: each running child's pid, for users and tests.
 fn write_pids(run_dir: &RunDir, children: &[Process]) {
-    let pids: serde_json::Map<String, serde_json::Value> = children
+    let pids: std::collections::BTreeMap<String, u32> = children
         .iter()
-        .filter_map(|c| c.pid().map(|p| (c.role.name(), serde_json::json!(p))))
+        .filter_map(|c| c.pid().map(|p| (c.role.to_string(), p)))
         .collect();
     let path = run_dir.root().join("processes.json");
     let text = serde_json::to_vec_pretty(&pids).unwrap_or_default();
@@ -335,7 +330,7 @@ fn stop_children(children: &mut [Process], forced: &dyn Fn() -> bool) -> Result<
     let stages: [&dyn Fn(&Role) -> bool; 3] = [
         &|r| matches!(r, Role::Actor(_)),
         &|r| matches!(r, Role::Learner | Role::Evaluator),
-        &|r| matches!(r, Role::Replay),
+        &|r| matches!(r, Role::ReplayServer),
     ];
     let mut clean = true;
     for stage in stages {
@@ -349,7 +344,7 @@ fn stop_children(children: &mut [Process], forced: &dyn Fn() -> bool) -> Result<
                 clean = false;
                 tracing::warn!(
                     "{} exited with {status} (see {})",
-                    child.role.name(),
+                    child.role,
                     child.log().display()
                 );
             }
@@ -374,52 +369,46 @@ fn print_summary(
     restarts: u32,
     leftovers: &[PathBuf],
 ) {
-    let read = |name: &str| -> Option<serde_json::Value> {
-        let text = std::fs::read_to_string(run_dir.report_file(name)).ok()?;
-        serde_json::from_str(&text).ok()
-    };
-    let mut versions = Vec::new();
-    let mut env_steps = 0;
-    for i in 0..launch.actors {
-        if let Some(r) = read(&format!("actor-{i}")) {
-            versions.push(r["weights_loaded"].as_u64().unwrap_or(0));
-            env_steps += r["env_steps"].as_u64().unwrap_or(0);
-        }
+    // A report that is missing or unreadable is said so; its counts are not taken as zero.
+    fn read<T: Report>(run_dir: &RunDir, role: Role) -> Option<T> {
+        run_dir
+            .read_report(role)
+            .inspect_err(|e| println!("  no report of {role}: {e}"))
+            .ok()
     }
-    let replay = read("replay-server");
-    let learner = read("learner");
     println!(
         "run {} finished after {:.0} s",
         launch.run_id,
         elapsed.as_secs_f64()
     );
+    let actors: Vec<ActorReport> = (0..launch.actors)
+        .filter_map(|i| read(run_dir, Role::Actor(i)))
+        .collect();
+    let versions: Vec<u64> = actors.iter().map(|r| r.weights_loaded).collect();
+    let env_steps: u64 = actors.iter().map(|r| r.env_steps).sum();
     // Every actor process (restarted ones and earlier sessions too) kept a counter file.
     let (sent, processes) = run_dir.transitions_sent();
-    let field = |name: &str| replay.as_ref().map_or(0, |r| r[name].as_u64().unwrap_or(0));
-    let received = field("received");
-    let lost = sent.saturating_sub(received);
-    let gaps = field("lost");
-    println!(
-        "  transitions: {sent} sent by {processes} actor process(es) of {} actor(s), {received} received, {} stored, {lost} lost",
-        launch.actors,
-        field("inserted"),
-    );
-    if lost > 0 {
+    if let Some(replay) = read::<ReplayReport>(run_dir, Role::ReplayServer) {
+        let lost = sent.saturating_sub(replay.received);
         println!(
-            "    lost: {gaps} seen by the replay server as gaps (across its restarts and actors' full retry buffers), {} at the end of killed actor processes",
-            lost.saturating_sub(gaps)
+            "  transitions: {sent} sent by {processes} actor process(es) of {} actor(s), {} received, {} stored, {lost} lost",
+            launch.actors, replay.received, replay.inserted,
         );
+        if lost > 0 {
+            println!(
+                "    lost: {} seen by the replay server as gaps (across its restarts and actors' full retry buffers), {} at the end of killed actor processes",
+                replay.lost,
+                lost.saturating_sub(replay.lost)
+            );
+        }
     }
     println!("  env steps of the last actor processes: {env_steps}");
-    println!(
-        "  learner: {} updates, weights version {}; weight versions loaded per actor: {versions:?}",
-        learner
-            .as_ref()
-            .map_or(0, |r| r["updates"].as_u64().unwrap_or(0)),
-        learner
-            .as_ref()
-            .map_or(0, |r| r["weights_version"].as_u64().unwrap_or(0)),
-    );
+    if let Some(learner) = read::<LearnerReport>(run_dir, Role::Learner) {
+        println!(
+            "  learner: {} updates, weights version {}; weight versions loaded per actor: {versions:?}",
+            learner.updates, learner.weights_version,
+        );
+    }
     println!(
         "  restarts: {restarts}; shared-memory files left: {}",
         leftovers.len()

@@ -12,6 +12,7 @@ use burn::optim::ModuleOptimizer;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 use throng_shared::checksum::checksum;
+use throng_shared::run::checkpoint::{DONE, MANIFEST, checkpoint_dirs, dir_name, is_complete};
 use throng_shared::run::write_atomic;
 
 /// Why a checkpoint could not be written or read.
@@ -66,11 +67,6 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// The directory name of the checkpoint after `updates` updates (zero-padded so names sort).
-fn dir_name(updates: u64) -> String {
-    format!("{updates:012}")
 }
 
 impl CheckpointWriter {
@@ -160,12 +156,12 @@ impl CheckpointWriter {
     pub fn finish(self) -> Result<PathBuf, CheckpointError> {
         let manifest =
             serde_json::to_vec_pretty(&self.entries).map_err(|e| CheckpointError::Record {
-                path: self.dir.join("MANIFEST"),
+                path: self.dir.join(MANIFEST),
                 message: e.to_string(),
             })?;
-        let path = self.dir.join("MANIFEST");
+        let path = self.dir.join(MANIFEST);
         write_atomic(&path, &manifest).map_err(io(&path))?;
-        let done = self.dir.join("DONE");
+        let done = self.dir.join(DONE);
         write_atomic(
             &done,
             format!("format {FORMAT} {:#018x}\n", checksum(&manifest)).as_bytes(),
@@ -216,11 +212,11 @@ impl CheckpointReader {
             .and_then(|n| n.to_str())
             .and_then(|n| n.parse::<u64>().ok())
             .ok_or_else(|| damaged("not a checkpoint directory name".into()))?;
-        let done = std::fs::read_to_string(dir.join("DONE")).map_err(|_| {
+        let done = std::fs::read_to_string(dir.join(DONE)).map_err(|_| {
             damaged("incomplete: no DONE marker (the learner stopped while writing it)".into())
         })?;
         let manifest =
-            std::fs::read(dir.join("MANIFEST")).map_err(|_| damaged("no MANIFEST".into()))?;
+            std::fs::read(dir.join(MANIFEST)).map_err(|_| damaged("no MANIFEST".into()))?;
         let Some(marked) = done.trim().strip_prefix(&format!("format {FORMAT} ")) else {
             return Err(damaged(format!(
                 "written in another checkpoint format (DONE says `{}`; this build reads format {FORMAT})",
@@ -312,28 +308,11 @@ impl CheckpointReader {
     }
 }
 
-/// Checkpoint directories under `root`, oldest first.
-fn checkpoint_dirs(root: &Path) -> Vec<PathBuf> {
-    let mut dirs: Vec<(u64, PathBuf)> = std::fs::read_dir(root)
-        .map(|entries| {
-            entries
-                .filter_map(Result::ok)
-                .filter_map(|e| {
-                    let n = e.file_name().to_str()?.parse::<u64>().ok()?;
-                    e.path().is_dir().then(|| (n, e.path()))
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    dirs.sort();
-    dirs.into_iter().map(|(_, p)| p).collect()
-}
-
 /// Removes all but the newest `keep` complete checkpoints, and incomplete ones older than the
 /// newest complete one.
 pub fn prune(root: &Path, keep: usize) {
     let dirs = checkpoint_dirs(root);
-    let complete: Vec<&PathBuf> = dirs.iter().filter(|d| d.join("DONE").exists()).collect();
+    let complete: Vec<&PathBuf> = dirs.iter().filter(|d| is_complete(d)).collect();
     let Some(newest) = complete.last().map(|p| (*p).clone()) else {
         return;
     };

@@ -14,7 +14,6 @@ use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use serde::{Deserialize, Serialize};
-use serde_json::{Map, Value, json};
 
 use crate::agent::Agent;
 use crate::batch::DeviceBatch;
@@ -25,7 +24,8 @@ use crate::optim::training_device;
 use crate::pipeline::{Delivery, Demand, Pipeline};
 use crate::plots::Plots;
 use throng_shared::config::Config;
-use throng_shared::run::RunDir;
+use throng_shared::run::checkpoint::POLICY_FILE;
+use throng_shared::run::{LearnerRecord, LearnerReport, Record, Role, RunDir, WallClock};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_PRIORITY_UPDATES, RunNamespace};
 use throng_shared::weights::{self, PolicyFile, Publication};
@@ -54,25 +54,6 @@ pub struct LearnerState {
     pub pedestrians: u32,
     /// The learner's generator (network initialisation; kept for completeness of resumes).
     pub rng: Option<Rng>,
-}
-
-/// What the learner reports at exit (`reports/learner.json`).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct LearnerReport {
-    /// Updates performed, including before a resume.
-    pub updates: u64,
-    /// Updates performed by this process.
-    pub updates_this_run: u64,
-    /// Latest weights version published.
-    pub weights_version: u64,
-    /// Episodes reported by the actors.
-    pub episodes: u64,
-    /// Share of this process's time spent waiting for batches.
-    pub data_wait: f64,
-    /// Updates per second in this process.
-    pub updates_per_second: f64,
-    /// The update count of the checkpoint this process resumed from (0: a fresh start).
-    pub resumed_from: u64,
 }
 
 /// The learner.
@@ -147,8 +128,8 @@ impl Learner {
             header: weights::header(&values, layout_id, self.publication()),
             values,
         };
-        policy.write(&w.dir().join("policy.weights"))?;
-        w.adopt("policy.weights")?;
+        policy.write(&w.dir().join(POLICY_FILE))?;
+        w.adopt(POLICY_FILE)?;
         match self
             .agent
             .export_safetensors(&w.dir().join("policy.safetensors"))
@@ -186,12 +167,12 @@ impl Learner {
     }
 
     /// Publishes the status line's learner figures (best effort: the status is advisory).
-    fn send_status(&self, publisher: &Publisher<Ipc, LearnerStatus, ()>, record: &Value) {
+    fn send_status(&self, publisher: &Publisher<Ipc, LearnerStatus, ()>, record: &LearnerRecord) {
         let _ = publisher.send_copy(LearnerStatus {
             updates: self.state.updates,
             weights_version: self.state.weights_version,
-            loss: record["losses/loss"].as_f64().unwrap_or(0.0) as f32,
-            data_wait: record["wall"]["data_wait"].as_f64().unwrap_or(0.0) as f32,
+            loss: record.loss as f32,
+            data_wait: record.wall.data_wait as f32,
         });
     }
 
@@ -231,7 +212,7 @@ impl Learner {
             self.config.to_toml().as_bytes(),
         )
         .context("writing the run's config.toml")?;
-        let node = ns.node("learner")?;
+        let node = ns.node(&Role::Learner.to_string())?;
         let _janitor = Janitor::spawn(ns, "learner-janitor", Duration::from_millis(100));
         let (values, _) = self.agent.acting_weights();
         let weights_pub = services::WEIGHTS
@@ -319,8 +300,8 @@ impl Learner {
             while let Some(sample) = evaluations.receive().context("receiving evaluations")? {
                 let result = *sample.payload();
                 let record = eval_record(&result);
-                metrics.write(&record)?;
                 plots.add_eval(&record);
+                metrics.write(&Record::Eval(record))?;
                 self.advance_curriculum(&result);
             }
             if lockstep.enabled {
@@ -364,7 +345,7 @@ impl Learner {
                     self.state.episodes += 1;
                     self.state.env_steps += u64::from(e.steps);
                     period.window.add(&e, self.state.weights_version);
-                    metrics.write(&episode_record(&e))?;
+                    metrics.write(&Record::Episode(episode_record(&e)))?;
                 }
                 self.publish_weights(&weights_pub)?;
                 let record = self.learner_record(
@@ -374,10 +355,10 @@ impl Learner {
                     started,
                     data_wait,
                 );
-                metrics.write(&record)?;
-                metrics.flush()?;
                 plots.add_learner(&record);
                 self.send_status(&status_pub, &record);
+                metrics.write(&Record::Learner(record))?;
+                metrics.flush()?;
                 if lockstep.rounds > 0 && round >= lockstep.rounds {
                     break;
                 }
@@ -388,7 +369,7 @@ impl Learner {
                 self.state.episodes += 1;
                 self.state.env_steps += u64::from(e.steps);
                 period.window.add(&e, self.state.weights_version);
-                metrics.write(&episode_record(&e))?;
+                metrics.write(&Record::Episode(episode_record(&e)))?;
             }
             let wait = Instant::now();
             let delivery = pipeline.next(Duration::from_millis(10))?;
@@ -431,10 +412,10 @@ impl Learner {
                     started,
                     data_wait,
                 );
-                metrics.write(&record)?;
-                metrics.flush()?;
                 plots.add_learner(&record);
                 self.send_status(&status_pub, &record);
+                metrics.write(&Record::Learner(record))?;
+                metrics.flush()?;
             }
         }
 
@@ -453,7 +434,7 @@ impl Learner {
             resumed_from: self.resumed_from,
         };
         self.run_dir
-            .write_report("learner", &report)
+            .write_report(Role::Learner, &report)
             .context("writing the learner report")?;
         tracing::info!(updates = report.updates, checkpoint = %dir.display(), "learner done");
         Ok(report)
@@ -493,41 +474,32 @@ impl Learner {
         fixed: Option<&(burn::prelude::Tensor<3>, burn::prelude::Tensor<2>)>,
         started: Instant,
         data_wait: Duration,
-    ) -> Value {
-        let mut fields = Map::new();
-        fields.insert("kind".into(), json!("learner"));
-        fields.insert("updates".into(), json!(self.state.updates));
-        fields.insert("env_steps".into(), json!(self.state.env_steps));
-        fields.insert("episodes".into(), json!(self.state.episodes));
-        if self.config.lockstep.enabled {
-            fields.insert("round".into(), json!(self.state.round));
-        }
+    ) -> LearnerRecord {
         let n = period.updates.max(1) as f64;
-        fields.insert("losses/loss".into(), json!(period.loss / n));
-        fields.insert("losses/mean_q".into(), json!(period.mean_q / n));
-        fields.insert("losses/grad_norm".into(), json!(period.grad_norm / n));
-        if let Some((scans, state)) = fixed {
-            fields.insert(
-                "losses/fixed_max_q".into(),
-                json!(self.agent.mean_max_q(scans.clone(), state.clone())),
-            );
-        }
-        period.window.fields(&mut fields);
-        fields.insert("charts/pedestrians".into(), json!(self.state.pedestrians));
-        if !self.config.lockstep.enabled {
-            fields.insert("replay/size".into(), json!(replay.size));
-        }
         let elapsed = started.elapsed().as_secs_f64().max(1e-9);
         let period_s = period.started.elapsed().as_secs_f64().max(1e-9);
-        fields.insert(
-            "wall".into(),
-            json!({
-                "time_s": elapsed,
-                "updates_per_s": period.updates as f64 / period_s,
-                "env_steps_per_s": period.window.steps as f64 / period_s,
-                "data_wait": data_wait.as_secs_f64() / elapsed,
+        let mut record = LearnerRecord {
+            updates: self.state.updates,
+            env_steps: self.state.env_steps,
+            episodes: self.state.episodes,
+            round: self.config.lockstep.enabled.then_some(self.state.round),
+            loss: period.loss / n,
+            mean_q: period.mean_q / n,
+            grad_norm: period.grad_norm / n,
+            fixed_max_q: fixed.map(|(scans, state)| {
+                f64::from(self.agent.mean_max_q(scans.clone(), state.clone()))
             }),
-        );
+            pedestrians: self.state.pedestrians,
+            replay_size: (!self.config.lockstep.enabled).then_some(replay.size),
+            wall: WallClock {
+                time_s: elapsed,
+                updates_per_s: period.updates as f64 / period_s,
+                env_steps_per_s: period.window.steps as f64 / period_s,
+                data_wait: data_wait.as_secs_f64() / elapsed,
+            },
+            ..LearnerRecord::default()
+        };
+        period.window.fill(&mut record);
         tracing::info!(
             updates = self.state.updates,
             updates_per_s = (period.updates as f64 / period_s).round(),
@@ -538,7 +510,7 @@ impl Learner {
             "report"
         );
         *period = Period::new();
-        Value::Object(fields)
+        record
     }
 }
 

@@ -23,6 +23,6 @@ pub mod td3;
 pub use agent::Agent;
 pub use ddpg::Ddpg;
 pub use dqn::Dqn;
-pub use learner_loop::{Learner, LearnerReport};
+pub use learner_loop::Learner;
 pub use pipeline::Pipeline;
 pub use td3::Td3;

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
-use serde_json::Value;
+use throng_shared::run::{EvalRecord, LearnerRecord, Record, read_metrics};
 
 type Series = Vec<(f64, f64)>;
 
@@ -43,50 +43,45 @@ impl Plots {
         }
     }
 
-    /// Adds a learner record (see `metrics`).
-    pub fn add_learner(&mut self, record: &Value) {
-        let x = record["updates"].as_f64().unwrap_or(0.0);
-        let push = |series: &mut Series, key: &str| {
-            if let Some(y) = record[key].as_f64() {
-                series.push((x, y));
-            }
-        };
-        if record["charts/episodes_in_period"].as_u64().unwrap_or(0) > 0 {
-            push(&mut self.success, "charts/success_rate");
-            push(&mut self.person_collisions, "charts/person_collision_rate");
-            push(&mut self.mean_return, "charts/mean_return");
+    /// Adds a learner record.
+    pub fn add_learner(&mut self, record: &LearnerRecord) {
+        let x = record.updates as f64;
+        if record.episodes_in_period > 0 {
+            self.success.push((x, record.success_rate));
+            self.person_collisions
+                .push((x, record.person_collision_rate));
+            self.mean_return.push((x, record.mean_return));
         }
-        push(&mut self.loss, "losses/loss");
-        push(&mut self.mean_q, "losses/mean_q");
-        push(&mut self.fixed_max_q, "losses/fixed_max_q");
+        self.loss.push((x, record.loss));
+        self.mean_q.push((x, record.mean_q));
+        if let Some(q) = record.fixed_max_q {
+            self.fixed_max_q.push((x, q));
+        }
     }
 
     /// Adds a greedy evaluation.
-    pub fn add_eval(&mut self, record: &Value) {
-        let x = record["updates"].as_f64().unwrap_or(0.0);
-        let push = |series: &mut Series, key: &str| {
-            if let Some(y) = record[key].as_f64() {
-                series.push((x, y));
-            }
-        };
-        push(&mut self.eval_success, "eval/success_rate");
-        push(&mut self.eval_collisions, "eval/person_collision_rate");
-        push(&mut self.eval_return, "eval/mean_return");
-        // Null when the evaluation had no Q values.
-        push(&mut self.q_gap, "eval/q_return_gap");
+    pub fn add_eval(&mut self, record: &EvalRecord) {
+        let x = record.updates as f64;
+        self.eval_success.push((x, record.success_rate));
+        self.eval_collisions.push((x, record.person_collision_rate));
+        self.eval_return.push((x, record.mean_return));
+        if let Some(gap) = record.q_return_gap {
+            self.q_gap.push((x, gap));
+        }
     }
 
     /// The plots of a finished (or running) run, from its `metrics.jsonl`.
     pub fn from_metrics(dir: PathBuf, metrics: &Path) -> std::io::Result<Self> {
         let mut plots = Self::new(dir);
-        for line in std::fs::read_to_string(metrics)?.lines() {
-            let Ok(record) = serde_json::from_str::<Value>(line) else {
-                continue; // a line cut short by a crash
-            };
-            match record["kind"].as_str() {
-                Some("learner") => plots.add_learner(&record),
-                Some("eval") => plots.add_eval(&record),
-                _ => {}
+        let (records, skipped) = read_metrics(metrics)?;
+        if skipped > 0 {
+            tracing::warn!("{}: {skipped} line(s) not read", metrics.display());
+        }
+        for record in &records {
+            match record {
+                Record::Learner(r) => plots.add_learner(r),
+                Record::Eval(r) => plots.add_eval(r),
+                Record::Episode(_) => {}
             }
         }
         Ok(plots)
@@ -216,25 +211,11 @@ fn panel<DB: DrawingBackend>(
 fn greedy_curve(metrics: &Path) -> std::io::Result<Vec<(f64, f64, f64)>> {
     let mut last = (0.0, 0.0);
     let mut curve = Vec::new();
-    for line in std::fs::read_to_string(metrics)?.lines() {
-        let Ok(record) = serde_json::from_str::<Value>(line) else {
-            continue;
-        };
-        match record["kind"].as_str() {
-            Some("learner") => {
-                last = (
-                    record["env_steps"].as_f64().unwrap_or(last.0),
-                    record["wall"]["time_s"]
-                        .as_f64()
-                        .map_or(last.1, |s| s / 60.0),
-                );
-            }
-            Some("eval") => {
-                if let Some(success) = record["eval/success_rate"].as_f64() {
-                    curve.push((last.0, last.1, success));
-                }
-            }
-            _ => {}
+    for record in read_metrics(metrics)?.0 {
+        match record {
+            Record::Learner(r) => last = (r.env_steps as f64, r.wall.time_s / 60.0),
+            Record::Eval(r) => curve.push((last.0, last.1, r.success_rate)),
+            Record::Episode(_) => {}
         }
     }
     Ok(curve)

@@ -20,7 +20,7 @@ use crate::snapshot::{self, SnapshotState, SnapshotWriter};
 use crate::table::{Sampled, Table};
 use crate::validate::Validator;
 use throng_shared::config::Config;
-use throng_shared::run::RunDir;
+use throng_shared::run::{Role, RunDir};
 use throng_shared::seed::{Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_SAMPLE_BATCH, RunNamespace};
 use throng_shared::wire::{
@@ -331,7 +331,7 @@ impl ReplayServer {
 
     /// Runs the service loop until SIGINT/SIGTERM; writes a final snapshot and the report.
     pub fn run(mut self, ns: &RunNamespace) -> Result<ReplayStats> {
-        let node = ns.node("replay-server")?;
+        let node = ns.node(&Role::ReplayServer.to_string())?;
         let _janitor = Janitor::spawn(ns, "replay-janitor", Duration::from_millis(100));
         let transitions = (0..self.actors)
             .map(|a| services::open_transitions(&node, ns, &self.config, a))
@@ -420,7 +420,7 @@ impl ReplayServer {
             writer.wait();
         }
         self.run_dir
-            .write_report("replay-server", &stats)
+            .write_report(Role::ReplayServer, &stats)
             .context("writing the replay report")?;
         tracing::info!(
             size = stats.size,

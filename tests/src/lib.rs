@@ -7,6 +7,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+use throng_shared::run::{ActorReport, Report, Role, RunDir};
 
 /// The directory holding the workspace's binaries for this test build (`target/<profile>`).
 pub fn bin_dir() -> PathBuf {
@@ -97,12 +98,18 @@ impl TestRun {
         }
     }
 
-    /// The report process `name` wrote at exit.
-    pub fn report(&self, name: &str) -> Value {
-        let path = self.run_dir().join("reports").join(format!("{name}.json"));
-        let text = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
-        serde_json::from_str(&text).unwrap_or_else(|e| panic!("parsing {}: {e}", path.display()))
+    /// The report the process in `role` wrote at exit.
+    pub fn report<T: Report>(&self, role: Role) -> T {
+        RunDir::new(&self.dir.join("runs"), &self.run_id)
+            .read_report(role)
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// Transitions the run's actors `0..actors` sent, by their reports.
+    pub fn transitions_sent(&self, actors: u32) -> u64 {
+        (0..actors)
+            .map(|i| self.report::<ActorReport>(Role::Actor(i)).transitions_sent)
+            .sum()
     }
 
     /// The records of `metrics.jsonl`.

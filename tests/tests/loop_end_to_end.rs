@@ -1,6 +1,7 @@
 //! The whole loop as separate processes: 1 replay server, 1 learner, 2 actors.
 
 use std::time::Duration;
+use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role};
 use throng_tests::{SMALL, TestRun, wait_until};
 
 #[test]
@@ -55,39 +56,27 @@ fn transitions_flow_without_loss_the_learner_updates_and_weights_reach_the_actor
         replay.log_text()
     );
 
-    let sent: u64 = (0..2)
-        .map(|i| {
-            run.report(&format!("actor-{i}"))["transitions_sent"]
-                .as_u64()
-                .unwrap()
-        })
-        .sum();
-    let replay_report = run.report("replay-server");
+    let sent = run.transitions_sent(2);
+    let replay_report = run.report::<ReplayReport>(Role::ReplayServer);
     assert!(sent > 0);
     assert_eq!(
-        replay_report["received"].as_u64().unwrap(),
-        sent,
+        replay_report.received, sent,
         "every sent transition was received"
     );
-    assert_eq!(replay_report["lost"].as_u64().unwrap(), 0);
-    assert_eq!(replay_report["sequence_gaps"].as_u64().unwrap(), 0);
-    let rejected: u64 = replay_report["rejected"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .sum();
-    assert_eq!(replay_report["inserted"].as_u64().unwrap() + rejected, sent);
+    assert_eq!(replay_report.lost, 0);
+    assert_eq!(replay_report.sequence_gaps, 0);
+    let rejected: u64 = replay_report.rejected.iter().sum();
+    assert_eq!(replay_report.inserted + rejected, sent);
     for i in 0..2 {
-        let actor = run.report(&format!("actor-{i}"));
-        assert_eq!(actor["transitions_dropped"].as_u64().unwrap(), 0);
+        let actor = run.report::<ActorReport>(Role::Actor(i));
+        assert_eq!(actor.transitions_dropped, 0);
         assert!(
-            actor["weights_loaded"].as_u64().unwrap() >= 2,
+            actor.weights_loaded >= 2,
             "actor {i} loaded {}",
-            actor["weights_loaded"]
+            actor.weights_loaded
         );
     }
-    assert!(run.report("learner")["updates"].as_u64().unwrap() > 0);
+    assert!(run.report::<LearnerReport>(Role::Learner).updates > 0);
     assert!(
         run.shm_files().is_empty(),
         "left in /dev/shm: {:?}",

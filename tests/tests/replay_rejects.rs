@@ -6,6 +6,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use throng_shared::config::Config;
+use throng_shared::run::{ReplayReport, Role};
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::{
     LAYOUT_VERSION, NO_PRIORITY, RejectReason, TRANSITIONS_PER_BATCH, Transition, TransitionBatch,
@@ -129,8 +130,8 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     drop(service);
     drop(node);
 
-    let report = run.report("replay-server");
-    let rejected = |reason: RejectReason| report["rejected"][reason as usize].as_u64().unwrap();
+    let report = run.report::<ReplayReport>(Role::ReplayServer);
+    let rejected = |reason: RejectReason| report.rejected[reason as usize];
     assert_eq!(rejected(RejectReason::NonFinite), 2, "NaN and inf");
     assert_eq!(rejected(RejectReason::RangeOutOfBounds), 1);
     assert_eq!(rejected(RejectReason::ActionOutOfSpace), 1);
@@ -146,13 +147,12 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     );
     assert_eq!(rejected(RejectReason::LayoutVersion), 2, "the whole batch");
     assert_eq!(rejected(RejectReason::MalformedBatch), 1);
-    assert_eq!(report["inserted"].as_u64().unwrap(), valid_count);
+    assert_eq!(report.inserted, valid_count);
     assert_eq!(
-        report["size"].as_u64().unwrap(),
-        valid_count,
+        report.size, valid_count,
         "only valid transitions are stored"
     );
-    assert_eq!(report["received"].as_u64().unwrap(), sent + 3);
+    assert_eq!(report.received, sent + 3);
     let log = replay.log_text();
     assert!(
         log.contains("rejected transitions"),

@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role};
 use throng_tests::{Proc, SMALL, TestRun, wait_until};
 
 /// SMALL, with frequent checkpoints and snapshots so crashes lose little.
@@ -113,9 +114,9 @@ fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
         .rfind("waiting for weights")
         .expect("restarted actor waited");
     assert!(log[second_start..].contains("acting"), "{log}");
-    let report = run.report("actor-0");
-    assert!(report["weights_loaded"].as_u64().unwrap() >= 1);
-    assert!(report["transitions_sent"].as_u64().unwrap() > 0);
+    let report = run.report::<ActorReport>(Role::Actor(0));
+    assert!(report.weights_loaded >= 1);
+    assert!(report.transitions_sent > 0);
 }
 
 #[test]
@@ -152,13 +153,10 @@ fn a_killed_learner_resumes_from_its_checkpoint() {
         log_of(&run, "learner")
     );
     stop(&run, sup);
-    let report = run.report("learner");
-    let resumed_from = report["resumed_from"].as_u64().unwrap();
+    let report = run.report::<LearnerReport>(Role::Learner);
+    let resumed_from = report.resumed_from;
     assert!(resumed_from >= 40, "resumed from {resumed_from}");
-    assert!(
-        report["updates"].as_u64().unwrap() > resumed_from,
-        "its counter continued"
-    );
+    assert!(report.updates > resumed_from, "its counter continued");
 }
 
 #[test]
@@ -203,22 +201,11 @@ fn a_killed_replay_server_restores_its_snapshot_and_every_transition_is_accounte
         "no progress after the restart"
     );
     stop(&run, sup);
-    let sent: u64 = (0..2)
-        .map(|i| {
-            run.report(&format!("actor-{i}"))["transitions_sent"]
-                .as_u64()
-                .unwrap()
-        })
-        .sum();
-    let replay = run.report("replay-server");
-    let rejected: u64 = replay["rejected"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .sum();
-    let stored = replay["inserted"].as_u64().unwrap() + rejected;
-    let dropped = replay["lost"].as_u64().unwrap();
+    let sent = run.transitions_sent(2);
+    let replay = run.report::<ReplayReport>(Role::ReplayServer);
+    let rejected: u64 = replay.rejected.iter().sum();
+    let stored = replay.inserted + rejected;
+    let dropped = replay.lost;
     assert_eq!(
         sent,
         stored + dropped,
@@ -426,10 +413,10 @@ fn ending_a_run_leaves_a_run_whose_id_extends_its_id_alone() {
     let before = updates(&second);
     assert!(wait_until(Duration::from_secs(120), || updates(&second) >= before + 40));
     stop(&second, b);
-    let report = second.report("actor-0");
+    let report = second.report::<ActorReport>(Role::Actor(0));
     assert!(
-        report["transitions_sent"].as_u64().unwrap() > 0,
-        "the restarted actor delivered nothing: {report}"
+        report.transitions_sent > 0,
+        "the restarted actor delivered nothing: {report:?}"
     );
 }
 
@@ -452,21 +439,14 @@ fn two_runs_side_by_side_do_not_see_each_other_and_a_duplicate_id_is_refused() {
     for (run, mut sup) in [(&first, a), (&second, b)] {
         let status = sup.wait(Duration::from_secs(180));
         assert!(status.success(), "{}", sup.log_text());
-        let sent: u64 = (0..2)
-            .map(|i| {
-                run.report(&format!("actor-{i}"))["transitions_sent"]
-                    .as_u64()
-                    .unwrap()
-            })
-            .sum();
-        let replay = run.report("replay-server");
+        let sent = run.transitions_sent(2);
+        let replay = run.report::<ReplayReport>(Role::ReplayServer);
         assert_eq!(
-            replay["received"].as_u64().unwrap(),
-            sent,
+            replay.received, sent,
             "{}: transition counts add up",
             run.run_id
         );
-        assert_eq!(replay["lost"].as_u64().unwrap(), 0);
+        assert_eq!(replay.lost, 0);
         assert!(run.shm_files().is_empty());
     }
 }

@@ -15,6 +15,15 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+pub mod checkpoint;
+mod metrics;
+mod report;
+
+pub use metrics::{EpisodeRecord, EvalRecord, LearnerRecord, Record, WallClock, read_metrics};
+pub use report::{
+    ActorReport, EvalSummary, LearnerReport, ReplayReport, Report, Role, RunFileError,
+};
+
 /// A run's directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunDir {
@@ -46,7 +55,7 @@ impl RunDir {
 
     /// Where checkpoints go.
     pub fn checkpoints_dir(&self) -> PathBuf {
-        self.root.join("checkpoints")
+        self.root.join(checkpoint::CHECKPOINTS_DIR)
     }
 
     /// Where the replay snapshot goes.
@@ -54,9 +63,9 @@ impl RunDir {
         self.root.join("replay")
     }
 
-    /// The final counters of process `name` (e.g. `actor-0`, `replay-server`, `learner`).
-    pub fn report_file(&self, name: &str) -> PathBuf {
-        self.root.join("reports").join(format!("{name}.json"))
+    /// The final counters of the process in `role`.
+    pub fn report_file(&self, role: Role) -> PathBuf {
+        self.root.join("reports").join(format!("{role}.json"))
     }
 
     /// The counter of transitions that process `pid` of actor `actor_id` has sent (one file per
@@ -89,10 +98,24 @@ impl RunDir {
         self.root.join("plots")
     }
 
-    /// Writes `value` as process `name`'s report.
-    pub fn write_report<T: serde::Serialize>(&self, name: &str, value: &T) -> std::io::Result<()> {
-        let text = serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?;
-        write_atomic(&self.report_file(name), &text)
+    /// Writes `report` as the report of the process in `role`.
+    pub fn write_report<T: Report>(&self, role: Role, report: &T) -> std::io::Result<()> {
+        let text = serde_json::to_vec_pretty(report).map_err(std::io::Error::other)?;
+        write_atomic(&self.report_file(role), &text)
+    }
+
+    /// Reads the report of the process in `role`; a missing field is an error, not a zero.
+    pub fn read_report<T: Report>(&self, role: Role) -> Result<T, RunFileError> {
+        let path = self.report_file(role);
+        let text = std::fs::read_to_string(&path).map_err(|source| RunFileError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let mut json = serde_json::Deserializer::from_str(&text);
+        serde_path_to_error::deserialize(&mut json).map_err(|e| RunFileError::Parse {
+            path,
+            message: format!("at `{}`: {}", e.path(), e.inner()),
+        })
     }
 }
 
@@ -164,6 +187,33 @@ mod tests {
         c.set(64).unwrap();
         c.set(192).unwrap();
         assert_eq!(run.transitions_sent(), (640 + 128 + 192, 3));
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn reports_read_back_as_written_and_a_missing_field_is_an_error() {
+        let dir = std::env::temp_dir().join(format!("throng-run-report-{}", std::process::id()));
+        let run = RunDir::new(&dir, "r");
+        let report = LearnerReport {
+            updates: 7,
+            data_wait: 0.25,
+            ..LearnerReport::default()
+        };
+        run.write_report(Role::Learner, &report).unwrap();
+        assert_eq!(
+            run.read_report::<LearnerReport>(Role::Learner).unwrap(),
+            report
+        );
+        assert!(
+            run.report_file(Role::Actor(3))
+                .ends_with("reports/actor-3.json")
+        );
+        std::fs::write(run.report_file(Role::Actor(3)), r#"{"actor_id": 3}"#).unwrap();
+        let err = run.read_report::<ActorReport>(Role::Actor(3)).unwrap_err();
+        assert!(
+            err.to_string().contains("missing field `incarnation`"),
+            "{err}"
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 
