@@ -10,7 +10,7 @@ use throng_actor::policy::{OrcaRobot, Policy, SocialForceRobot, load_learned};
 use throng_actor::protocol::Protocol;
 use throng_actor::robot::ActionGrid;
 use throng_actor::{Actor, ActorIdentity, Env, bench, evaluator, render, tune};
-use throng_shared::config::ScenarioKind;
+use throng_shared::config::{ConfigArgs, ConfigFiles, ScenarioKind};
 use throng_shared::network::device;
 use throng_shared::run::RunDir;
 use throng_shared::seed::Rng;
@@ -27,32 +27,23 @@ struct Cli {
     command: Command,
 }
 
-/// The configuration options every subcommand shares.
-#[derive(clap::Args, Clone)]
-struct ConfigArgs {
-    /// Run configuration (TOML); keys it omits keep their defaults (deploy/configs/default.toml).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Override one key, e.g. `--set scenario.pedestrians=5` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    overrides: Vec<String>,
+/// The configuration of a tool (`--config`, `--set`) for a policy.
+trait PolicyConfig {
+    /// The configuration to run `policy` in.
+    fn load_for(&self, policy: &str) -> Result<Config>;
 }
 
-impl ConfigArgs {
-    fn load(&self) -> Result<Config> {
-        Ok(Config::load(self.config.as_deref(), &self.overrides)?)
-    }
-
+impl PolicyConfig for ConfigFiles {
     /// The configuration to run `policy` in: without `--config`, a learned policy's own
     /// training configuration (its scenario, robot and laser: a shipped model needs nothing
-    /// handed in), with the `--set` overrides on top; otherwise as [`ConfigArgs::load`].
+    /// handed in), with the `--set` overrides on top; otherwise as [`ConfigFiles::load`].
     fn load_for(&self, policy: &str) -> Result<Config> {
         let file = match (&self.config, policy) {
             (Some(_), _) | (None, "sfm" | "orca" | "random") => None,
             (None, path) => throng_actor::policy::find_policy_file(Path::new(path)),
         };
         let Some(file) = file else {
-            return self.load();
+            return Ok(self.load()?);
         };
         let trained = throng_shared::weights::PolicyFile::read(&file)?.config;
         Ok(Config::from_toml_with(
@@ -69,44 +60,24 @@ struct ScenarioArgs {
     /// A named protocol laid over the configuration before --scenario and --pedestrians:
     /// `crowdnav` = CrowdNav's test (circle crossing, radius 4 m, 5 ORCA humans who do not see
     /// the robot, 25 s limit; eval runs 500 test cases unless --episodes says otherwise).
-    #[arg(long)]
-    protocol: Option<String>,
-    /// hallway, circle_crossing, square_crossing or custom (default: the configuration's).
-    #[arg(long)]
-    scenario: Option<String>,
+    #[arg(long, value_enum)]
+    protocol: Option<Protocol>,
+    /// The scenario (default: the configuration's).
+    #[arg(long, value_enum)]
+    scenario: Option<ScenarioKind>,
     /// Pedestrians per episode (default: the configuration's).
     #[arg(long)]
     pedestrians: Option<usize>,
 }
 
 impl ScenarioArgs {
-    fn protocol(&self) -> Result<Option<Protocol>> {
-        self.protocol
-            .as_deref()
-            .map(|name| {
-                Protocol::from_name(name)
-                    .with_context(|| format!("unknown protocol `{name}`: expected crowdnav"))
-            })
-            .transpose()
-    }
-
     fn apply(&self, config: &Config) -> Result<Config> {
-        let mut config = match self.protocol()? {
+        let mut config = match self.protocol {
             Some(protocol) => protocol.apply(config),
             None => config.clone(),
         };
-        if let Some(name) = &self.scenario {
-            config.scenario.name = match name.as_str() {
-                "hallway" => ScenarioKind::Hallway,
-                "circle_crossing" => ScenarioKind::CircleCrossing,
-                "square_crossing" => ScenarioKind::SquareCrossing,
-                "custom" => ScenarioKind::Custom,
-                other => {
-                    bail!(
-                        "unknown scenario `{other}`: expected hallway, circle_crossing, square_crossing or custom"
-                    )
-                }
-            };
+        if let Some(name) = self.scenario {
+            config.scenario.name = name;
             // CrowdNav's crossings have 5 people unless asked otherwise.
             let crossing = matches!(
                 config.scenario.name,
@@ -119,9 +90,7 @@ impl ScenarioArgs {
         if let Some(n) = self.pedestrians {
             config.scenario.pedestrians = n;
         }
-        config
-            .validate()
-            .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
+        config.validate()?;
         Ok(config)
     }
 }
@@ -141,9 +110,6 @@ enum Command {
         /// Number of actors in the run.
         #[arg(long)]
         actors: u32,
-        /// Override the run seed.
-        #[arg(long)]
-        seed: Option<u64>,
         /// Tells restarts apart (default: from the clock and pid).
         #[arg(long)]
         incarnation: Option<u64>,
@@ -151,7 +117,7 @@ enum Command {
     /// Evaluate a policy on seeded episodes and print one table.
     Eval {
         #[command(flatten)]
-        config: ConfigArgs,
+        config: ConfigFiles,
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// sfm (the Social Force baseline), orca (the ORCA baseline), random, or a path: a
@@ -175,7 +141,7 @@ enum Command {
     /// Draw one episode top-down: a PNG, or an animated GIF.
     Render {
         #[command(flatten)]
-        config: ConfigArgs,
+        config: ConfigFiles,
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// sfm, orca, random, or a policy path (as for eval).
@@ -194,7 +160,7 @@ enum Command {
     /// Measure env steps/s and laser scans/s on one core.
     BenchSim {
         #[command(flatten)]
-        config: ConfigArgs,
+        config: ConfigFiles,
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Env steps to time.
@@ -210,7 +176,7 @@ enum Command {
     /// Grid-search the Social Force baseline's person strength A and range B.
     TuneSfm {
         #[command(flatten)]
-        config: ConfigArgs,
+        config: ConfigFiles,
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Strengths A to try.
@@ -232,7 +198,7 @@ enum Command {
     /// Run the greedy evaluator of a training run until SIGINT/SIGTERM.
     Evaluate {
         #[command(flatten)]
-        config: ConfigArgs,
+        config: ConfigFiles,
         /// The run's id.
         #[arg(long)]
         run_id: String,
@@ -288,13 +254,9 @@ fn run(cli: Cli) -> Result<()> {
             run_id,
             actor_id,
             actors,
-            seed,
             incarnation,
         } => {
-            let mut config = config.load()?;
-            if let Some(seed) = seed {
-                config.run.seed = seed;
-            }
+            let config = config.load()?;
             let identity = ActorIdentity {
                 actor_id,
                 actors,
@@ -317,7 +279,7 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             json,
         } => {
-            let episodes = episodes.unwrap_or(scenario.protocol()?.map_or(200, Protocol::episodes));
+            let episodes = episodes.unwrap_or(scenario.protocol.map_or(200, Protocol::episodes));
             let config = scenario.apply(&config.load_for(&policy)?)?;
             let make = make_policy(&policy, &config)?;
             let threads = threads

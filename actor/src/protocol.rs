@@ -3,24 +3,17 @@
 
 use throng_shared::config::{Config, CrowdModel, ScenarioKind};
 
-/// An evaluation protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// An evaluation protocol (`--protocol crowdnav`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Protocol {
     /// CrowdNav's test (Chen et al. 2019, "Crowd-Robot Interaction"): circle crossing of a
     /// 4 m radius with 5 ORCA humans who do not see the robot, 25 s per episode, 500 test
     /// cases.
+    #[value(name = "crowdnav")]
     CrowdNav,
 }
 
 impl Protocol {
-    /// The protocol named `name` (as `--protocol` spells it).
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "crowdnav" => Some(Protocol::CrowdNav),
-            _ => None,
-        }
-    }
-
     /// Episodes the protocol evaluates unless told otherwise.
     pub fn episodes(self) -> usize {
         match self {

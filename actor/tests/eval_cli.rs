@@ -84,7 +84,7 @@ fn an_unknown_protocol_is_refused_by_name() {
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
-        stderr.contains("unknown protocol `crowdnet`") && stderr.contains("crowdnav"),
+        stderr.contains("invalid value 'crowdnet'") && stderr.contains("crowdnav"),
         "{stderr}"
     );
 }

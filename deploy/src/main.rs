@@ -6,8 +6,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use throng_deploy::{results, scaling, supervisor};
-use throng_shared::Config;
-use throng_shared::config::Algorithm;
+use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
 
 #[derive(Parser)]
 #[command(
@@ -27,15 +26,8 @@ enum Command {
         /// Number of actor processes.
         #[arg(long, default_value_t = 2)]
         actors: u32,
-        /// Run configuration (TOML) laid over the embedded defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Override one key, e.g. `--set scenario.pedestrians=5` (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// The run seed (default: run.seed of the configuration).
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        config: ConfigArgs,
         /// Stop after this many seconds (default: run until Ctrl-C).
         #[arg(long)]
         duration: Option<f64>,
@@ -57,12 +49,8 @@ enum Command {
         /// Seconds per run.
         #[arg(long, default_value_t = 60.0)]
         duration: f64,
-        /// Run configuration (TOML) laid over the embedded defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Override one key (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
+        #[command(flatten)]
+        config: ConfigArgs,
         /// Where scaling.csv and scaling.png go (default: <runs_dir>/scaling-<time>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -75,9 +63,9 @@ enum Command {
     /// Force and ORCA robots in the hallway (people who see the robot, and who do not) and in
     /// the CrowdNav protocol, and rewrite the table and figures between RESULTS.md's markers.
     Results {
-        /// Algorithms to train (dqn, ddpg, td3).
-        #[arg(long, value_delimiter = ',', default_value = "dqn,td3")]
-        algorithms: Vec<String>,
+        /// Algorithms to train.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "dqn,td3")]
+        algorithms: Vec<Algorithm>,
         /// Training seeds.
         #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
         seeds: Vec<u64>,
@@ -93,12 +81,8 @@ enum Command {
         /// Evaluation seed: the test cases.
         #[arg(long, default_value_t = 1000)]
         eval_seed: u64,
-        /// Run configuration (TOML) laid over the embedded defaults, for every run.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Override one key (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
+        #[command(flatten)]
+        config: ConfigFiles,
         /// The file whose generated block is rewritten.
         #[arg(long, default_value = "RESULTS.md")]
         out: PathBuf,
@@ -134,23 +118,16 @@ fn run(cli: Cli) -> Result<i32> {
         Command::Run {
             actors,
             config,
-            overrides,
-            seed,
             duration,
             run_id,
             lockstep,
             bin_dir,
         } => {
-            let mut config = Config::load(config.as_deref(), &overrides)?;
-            if let Some(seed) = seed {
-                config.run.seed = seed;
-            }
+            let mut config = config.load()?;
             if lockstep {
                 config.lockstep.enabled = true;
             }
-            config
-                .validate()
-                .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
+            config.validate()?;
             if actors == 0 || actors as usize > config.services.max_actors {
                 anyhow::bail!(
                     "--actors must be in 1..={} (services.max_actors)",
@@ -171,14 +148,10 @@ fn run(cli: Cli) -> Result<i32> {
             actors,
             duration,
             config,
-            overrides,
             out,
             bin_dir,
         } => {
-            let config = Config::load(config.as_deref(), &overrides)?;
-            config
-                .validate()
-                .map_err(|(key, message)| anyhow::anyhow!("`{key}` {message}"))?;
+            let config = config.load()?;
             if actors.is_empty() || actors.contains(&0) {
                 anyhow::bail!("--actors must list positive counts, e.g. 1,2,4,8");
             }
@@ -212,23 +185,11 @@ fn run(cli: Cli) -> Result<i32> {
             episodes,
             eval_seed,
             config,
-            overrides,
             out,
             figures,
             bin_dir,
         } => {
-            let config = Config::load(config.as_deref(), &overrides)?;
-            let algorithms = algorithms
-                .iter()
-                .map(|a| match a.as_str() {
-                    "dqn" => Ok(Algorithm::Dqn),
-                    "ddpg" => Ok(Algorithm::Ddpg),
-                    "td3" => Ok(Algorithm::Td3),
-                    other => Err(anyhow::anyhow!(
-                        "unknown algorithm `{other}` in --algorithms: expected dqn, ddpg or td3"
-                    )),
-                })
-                .collect::<Result<Vec<_>>>()?;
+            let config = config.load()?;
             if seeds.is_empty() || duration <= 0.0 || episodes == 0 {
                 anyhow::bail!("--seeds must list seeds, --duration and --episodes be positive");
             }

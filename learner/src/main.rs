@@ -6,9 +6,9 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use throng_learner::plots::Plots;
 use throng_learner::{Learner, bench};
-use throng_shared::config::Algorithm;
+use throng_shared::RunNamespace;
+use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
 use throng_shared::run::RunDir;
-use throng_shared::{Config, RunNamespace};
 
 #[derive(Parser)]
 #[command(
@@ -28,15 +28,8 @@ enum Command {
         /// The run's id (its namespace for services and its directory under runs/).
         #[arg(long)]
         run_id: String,
-        /// Run configuration (TOML); keys it omits keep their defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Override one key, e.g. `--set dqn.batch_size=32` (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// Override the run seed.
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        config: ConfigArgs,
         /// Continue from the newest complete checkpoint of the run, if there is one.
         #[arg(long)]
         resume: bool,
@@ -61,18 +54,14 @@ enum Command {
     },
     /// Time one update of the configured network (DQN and DDPG) on a synthetic batch.
     Bench {
-        /// Configuration (TOML) laid over the defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Override one key (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
+        #[command(flatten)]
+        config: ConfigFiles,
         /// Updates to time per algorithm.
         #[arg(long, default_value_t = 50)]
         updates: usize,
-        /// dqn, ddpg, td3 or all.
-        #[arg(long, default_value = "all")]
-        algorithm: String,
+        /// The algorithm to time (default: all three).
+        #[arg(long, value_enum)]
+        algorithm: Option<Algorithm>,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -97,14 +86,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Run {
             run_id,
             config,
-            overrides,
-            seed,
             resume,
         } => {
-            let mut config = Config::load(config.as_deref(), &overrides)?;
-            if let Some(seed) = seed {
-                config.run.seed = seed;
-            }
+            let config = config.load()?;
             let _span = tracing::info_span!("learner").entered();
             let ns = RunNamespace::new(&run_id)?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
@@ -136,19 +120,15 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench {
             config,
-            overrides,
             updates,
             algorithm,
             json,
         } => {
-            let config = Config::load(config.as_deref(), &overrides)?;
-            let algorithms = match algorithm.as_str() {
-                "dqn" => vec![Algorithm::Dqn],
-                "ddpg" => vec![Algorithm::Ddpg],
-                "td3" => vec![Algorithm::Td3],
-                "all" => vec![Algorithm::Dqn, Algorithm::Ddpg, Algorithm::Td3],
-                other => anyhow::bail!("--algorithm must be dqn, ddpg, td3 or all, not `{other}`"),
-            };
+            let config = config.load()?;
+            let algorithms = algorithm.map_or_else(
+                || vec![Algorithm::Dqn, Algorithm::Ddpg, Algorithm::Td3],
+                |a| vec![a],
+            );
             for a in algorithms {
                 let mut c = config.clone();
                 c.run.algorithm = a;

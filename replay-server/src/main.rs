@@ -1,12 +1,11 @@
 //! `replay-server`: the run's replay table, served over iceoryx2 until SIGINT/SIGTERM.
 
-use std::path::PathBuf;
-
 use anyhow::Result;
 use clap::Parser;
 use throng_replay::ReplayServer;
+use throng_shared::RunNamespace;
+use throng_shared::config::ConfigArgs;
 use throng_shared::run::RunDir;
-use throng_shared::{Config, RunNamespace};
 
 #[derive(Parser)]
 #[command(
@@ -21,15 +20,8 @@ struct Cli {
     /// Number of actors in the run (lockstep mode waits for each one's round).
     #[arg(long)]
     actors: u32,
-    /// Run configuration (TOML); keys it omits keep their defaults.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Override one key, e.g. `--set replay.capacity=5000` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    overrides: Vec<String>,
-    /// Override the run seed.
-    #[arg(long)]
-    seed: Option<u64>,
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 fn main() {
@@ -43,10 +35,7 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     anyhow::ensure!(cli.actors >= 1, "--actors must be at least 1");
-    let mut config = Config::load(cli.config.as_deref(), &cli.overrides)?;
-    if let Some(seed) = cli.seed {
-        config.run.seed = seed;
-    }
+    let config = cli.config.load()?;
     let _span = tracing::info_span!("replay").entered();
     let ns = RunNamespace::new(&cli.run_id)?;
     let run_dir = RunDir::new(&config.run.runs_dir, &cli.run_id);

@@ -35,7 +35,7 @@ impl RateLimiter {
         sample_batch: usize,
     ) -> Result<Self, LimiterError> {
         if let Some((key, problem)) = config.limiter_problem(insert_batch, sample_batch) {
-            return Err(LimiterError(format!("`{key}` {problem}")));
+            return Err(LimiterError(format!("`replay.{key}` {problem}")));
         }
         Ok(Self {
             ratio: config.samples_per_insert,

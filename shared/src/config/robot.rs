@@ -1,0 +1,172 @@
+//! `[robot]`, `[laser]`, `[reward]` and `[baseline]`: the robot, what it senses, what it is
+//! paid, and the Social Force robot it must beat.
+
+use serde::{Deserialize, Serialize};
+
+use super::checker::Checker;
+use crate::wire::MAX_BEAMS;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct RobotConfig {
+    pub radius: f64,
+    pub max_speed: f64,
+    pub max_turn_rate: f64,
+    pub max_accel: f64,
+    pub max_turn_accel: f64,
+    pub actions: ActionGridConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct ActionGridConfig {
+    pub speeds: Vec<f64>,
+    pub headings_deg: Vec<f64>,
+    pub reverse_speed: f64,
+    pub reverse_headings_deg: Vec<f64>,
+    pub stop: bool,
+    pub turn_rate: f64,
+}
+
+impl ActionGridConfig {
+    /// Number of discrete commands in the grid.
+    pub fn commands(&self) -> usize {
+        self.speeds.len() * self.headings_deg.len()
+            + self.reverse_headings_deg.len()
+            + usize::from(self.stop)
+            + if self.turn_rate > 0.0 { 2 } else { 0 }
+    }
+}
+
+impl RobotConfig {
+    /// Checks `[robot]`.
+    pub fn check(&self, c: &mut Checker) {
+        c.positive("radius", self.radius);
+        c.positive("max_speed", self.max_speed);
+        c.non_negative("max_turn_rate", self.max_turn_rate);
+        c.positive("max_accel", self.max_accel);
+        c.positive("max_turn_accel", self.max_turn_accel);
+        let a = &self.actions;
+        c.section("actions", |c| {
+            for (i, v) in a.speeds.iter().enumerate() {
+                c.require(
+                    &format!("speeds[{i}]"),
+                    *v > 0.0 && *v <= self.max_speed,
+                    "must be in (0, robot.max_speed]",
+                );
+            }
+            c.require(
+                "reverse_speed",
+                a.reverse_speed > 0.0 && a.reverse_speed <= self.max_speed,
+                "must be in (0, robot.max_speed]",
+            );
+            c.require(
+                "turn_rate",
+                a.turn_rate >= 0.0 && a.turn_rate <= self.max_turn_rate,
+                "must be in [0, robot.max_turn_rate]",
+            );
+        });
+        c.require(
+            "actions",
+            a.commands() >= 2,
+            "must define at least two commands",
+        );
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct LaserConfig {
+    pub fov_deg: f64,
+    pub resolution_deg: f64,
+    pub max_range: f64,
+    pub noise_std: f64,
+    pub dropout: f64,
+}
+
+impl LaserConfig {
+    /// Number of beams per scan: the field of view divided by the resolution.
+    pub fn beams(&self) -> usize {
+        (self.fov_deg / self.resolution_deg).round() as usize
+    }
+
+    /// Checks `[laser]`.
+    pub fn check(&self, c: &mut Checker) {
+        c.require(
+            "fov_deg",
+            self.fov_deg > 0.0 && self.fov_deg <= 360.0,
+            "must be in (0, 360]",
+        );
+        c.positive("resolution_deg", self.resolution_deg);
+        if self.fov_deg > 0.0 && self.resolution_deg > 0.0 {
+            c.require(
+                "resolution_deg",
+                (1..=MAX_BEAMS).contains(&self.beams()),
+                &format!(
+                    "gives {} beams over laser.fov_deg; the wire format holds 1 to {MAX_BEAMS}",
+                    self.beams()
+                ),
+            );
+        }
+        c.require(
+            "max_range",
+            self.max_range > 0.0 && self.max_range * 1000.0 < f64::from(u16::MAX),
+            "must be in (0, 65.5) m (ranges travel as u16 millimetres)",
+        );
+        c.non_negative("noise_std", self.noise_std);
+        c.require(
+            "dropout",
+            (0.0..1.0).contains(&self.dropout),
+            "must be in [0, 1)",
+        );
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct RewardConfig {
+    pub progress: f64,
+    pub arrival: f64,
+    pub person_collision: f64,
+    pub wall_collision: f64,
+    pub discomfort_distance: f64,
+    pub discomfort_weight: f64,
+    pub time_penalty: f64,
+}
+
+impl RewardConfig {
+    /// Checks `[reward]`.
+    pub fn check(&self, c: &mut Checker) {
+        let penalty = "must be negative (a collision is a penalty)";
+        c.require("person_collision", self.person_collision < 0.0, penalty);
+        c.require("wall_collision", self.wall_collision < 0.0, penalty);
+        c.non_negative("discomfort_distance", self.discomfort_distance);
+        c.non_negative("discomfort_weight", self.discomfort_weight);
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct BaselineConfig {
+    pub tau: f64,
+    pub person_strength: f64,
+    pub person_range: f64,
+    pub wall_strength: f64,
+    pub wall_range: f64,
+}
+
+impl BaselineConfig {
+    /// Checks `[baseline]`.
+    pub fn check(&self, c: &mut Checker) {
+        c.positive("tau", self.tau);
+        c.non_negative("person_strength", self.person_strength);
+        c.positive("person_range", self.person_range);
+        c.non_negative("wall_strength", self.wall_strength);
+        c.positive("wall_range", self.wall_range);
+    }
+}

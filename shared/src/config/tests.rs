@@ -1,0 +1,177 @@
+//! The configuration's tests: parsing, layering, and the refusals with their keys.
+
+use super::*;
+use std::path::Path;
+
+#[test]
+fn embedded_default_parses_and_validates() {
+    let config = Config::default();
+    assert_eq!(config.laser.beams(), 360);
+    assert_eq!(config.discrete_actions(), 17);
+    // The serialized form reads back to the same configuration.
+    assert_eq!(
+        Config::from_toml(&config.to_toml(), "roundtrip").unwrap(),
+        config
+    );
+}
+
+#[test]
+fn every_shipped_config_loads_and_validates() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/configs");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let config =
+            Config::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        config
+            .validate()
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        seen += 1;
+    }
+    assert!(seen >= 2, "default.toml and ddpg.toml at least");
+}
+
+#[test]
+fn a_partial_file_changes_only_its_keys() {
+    let config = Config::from_toml("[laser]\nmax_range = 5\n", "user.toml").unwrap();
+    assert_eq!(config.laser.max_range, 5.0);
+    assert_eq!(config.laser.fov_deg, Config::default().laser.fov_deg);
+}
+
+#[test]
+fn an_unknown_key_is_refused_with_its_name_and_file() {
+    let err = Config::from_toml("[laser]\nbeems = 360\n", "user.toml").unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("user.toml"), "{text}");
+    assert!(text.contains("laser.beems"), "{text}");
+    assert!(text.contains("max_range"), "lists the known keys: {text}");
+}
+
+#[test]
+fn an_unknown_section_is_refused() {
+    let err = Config::from_toml("[lazer]\nfov_deg = 360\n", "user.toml").unwrap_err();
+    assert!(err.to_string().contains("`lazer`"), "{err}");
+}
+
+#[test]
+fn a_wrong_type_is_refused_with_its_name_and_the_expected_type() {
+    let err = Config::from_toml("[laser]\nmax_range = \"far\"\n", "user.toml").unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("laser.max_range"), "{text}");
+    assert!(text.contains("expected float"), "{text}");
+}
+
+#[test]
+fn a_bad_enum_value_names_the_key() {
+    let err = Config::from_toml("[learner]\nbackend = \"cuda\"\n", "user.toml").unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("learner.backend"), "{text}");
+    assert!(text.contains("flex"), "{text}");
+}
+
+#[test]
+fn a_wrong_type_inside_an_array_of_tables_names_the_element() {
+    let err = Config::from_toml(
+        "[curriculum]\nstages = [{ pedestrians = \"five\", success = 0.9 }]\n",
+        "user.toml",
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("curriculum.stages[0].pedestrians"),
+        "{err}"
+    );
+}
+
+#[test]
+fn impossible_scenarios_are_refused_naming_the_field() {
+    let cases = [
+        (
+            "[scenario]\npedestrians = 200\n[scenario.hallway]\nlength = 5.0\nwidth = 2.0\ngoal_distance_min = 1.0\ngoal_distance_max = 2.0\nlateral_offset_max = 0.2\nstart_margin = 1.0\n",
+            "scenario.pedestrians",
+        ),
+        (
+            "[scenario.hallway]\nwidth = -4.0\n",
+            "scenario.hallway.width",
+        ),
+        ("[laser]\nfov_deg = 400.0\n", "laser.fov_deg"),
+        ("[pedestrians]\nfov_deg = 361.0\n", "pedestrians.fov_deg"),
+        ("[laser]\nresolution_deg = 0.5\n", "laser.resolution_deg"),
+        // Keys of nested sections and list elements carry their whole path.
+        (
+            "[robot.actions]\nspeeds = [0.5, 9.0]\n",
+            "robot.actions.speeds[1]",
+        ),
+        ("[network]\nhidden = [64, 0]\n", "network.hidden[1]"),
+        (
+            "[crowd.orca]\ntime_horizon = 0.0\n",
+            "crowd.orca.time_horizon",
+        ),
+        (
+            "[[curriculum.stages]]\npedestrians = 0\nsuccess = 2.0\n",
+            "curriculum.stages[0].success",
+        ),
+    ];
+    for (text, key) in cases {
+        let err = Config::from_toml(text, "user.toml").unwrap_err();
+        assert!(
+            matches!(&err, ConfigError::Invalid { key: k, .. } if k == key),
+            "{text:?} gave {err}"
+        );
+        assert!(err.to_string().contains(key), "{err}");
+    }
+}
+
+#[test]
+fn a_deadlocking_rate_limiter_is_refused() {
+    let err = Config::from_toml(
+        "[replay]\nsamples_per_insert = 4.0\nerror_buffer = 90.0\n",
+        "user.toml",
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("replay.error_buffer"), "{err}");
+    assert!(err.to_string().contains("deadlock"), "{err}");
+}
+
+#[test]
+fn overrides_are_laid_over_the_file() {
+    let config = Config::load(None, &["replay.capacity=5000".into(), "run.seed=9".into()]).unwrap();
+    assert_eq!(config.replay.capacity, 5000);
+    assert_eq!(config.run.seed, 9);
+    let err = Config::load(None, &["replay.capacty=5".into()]).unwrap_err();
+    assert!(err.to_string().contains("replay.capacty"), "{err}");
+}
+
+#[test]
+fn a_bare_word_override_is_a_string_and_a_bad_value_names_its_layer() {
+    let config = Config::load(None, &["exploration.schedule=linear".into()]).unwrap();
+    assert_eq!(config.exploration.schedule, EpsilonSchedule::Linear);
+    let config = Config::load(None, &["run.algorithm=td3".into()]).unwrap();
+    assert_eq!(config.run.algorithm, Algorithm::Td3);
+    // Lists and quoted strings are still TOML.
+    let config = Config::load(None, &["network.hidden=[64, 32]".into()]).unwrap();
+    assert_eq!(config.network.hidden, vec![64, 32]);
+    // A bad value is reported against the --set that gave it, not against default.toml.
+    let err = Config::load(None, &["dqn.gamma=1.5".into()]).unwrap_err();
+    assert!(err.to_string().starts_with("--set dqn.gamma=1.5:"), "{err}");
+    assert!(err.to_string().contains("dqn.gamma"), "{err}");
+    // ... and against the file that gave it.
+    let dir = std::env::temp_dir().join(format!("throng-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.toml");
+    std::fs::write(&file, "[dqn]\ngamma = 2.0\n").unwrap();
+    let err = Config::load(Some(&file), &["run.seed=3".into()]).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&file.display().to_string()),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let err = Config::load(Some(Path::new("/nonexistent/throng.toml")), &[]).unwrap_err();
+    assert!(
+        err.to_string().contains("/nonexistent/throng.toml"),
+        "{err}"
+    );
+}
