@@ -267,10 +267,29 @@ impl Actor {
     fn start_episode(&mut self, i: usize) {
         let seed = self.config.run.seed;
         let coords = [u64::from(self.identity.actor_id), i as u64, self.episode[i]];
-        self.envs[i].set_pedestrians(self.pedestrians);
+        let crowd = self.episode_crowd(&coords);
+        self.envs[i].set_pedestrians(crowd);
         self.envs[i].reset(derive(seed, Stream::Episode, &coords));
         self.explore_rng[i] = Rng::new(derive(seed, Stream::Exploration, &coords));
         self.noise[i].state = [0.0; ACTION_DIM];
+    }
+
+    /// The crowd of the episode at `coords`: the current curriculum stage's, or, with
+    /// probability `curriculum.review`, an earlier stage's (chosen uniformly).
+    fn episode_crowd(&self, coords: &[u64]) -> usize {
+        let curriculum = &self.config.curriculum;
+        let stage = curriculum
+            .stages
+            .iter()
+            .position(|s| s.pedestrians == self.pedestrians);
+        let Some(stage) = stage.filter(|&s| s > 0 && curriculum.review > 0.0) else {
+            return self.pedestrians;
+        };
+        let mut rng = Rng::new(derive(self.config.run.seed, Stream::Curriculum, coords));
+        if !rng.chance(curriculum.review) {
+            return self.pedestrians;
+        }
+        curriculum.stages[rng.below(stage as u64) as usize].pedestrians
     }
 
     /// ε of environment `env` of this actor now (DQN). The Ape-X ladder
@@ -716,6 +735,34 @@ pub fn check_identity(config: &Config, identity: &ActorIdentity) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_review_share_of_episodes_replays_earlier_stages() {
+        let mut config = Config::default();
+        config.actor.envs = 1;
+        config.curriculum.review = 0.25;
+        let identity = ActorIdentity {
+            actor_id: 0,
+            actors: 1,
+            incarnation: 0,
+        };
+        let run_dir = RunDir::new(&std::env::temp_dir(), "review-test");
+        let mut actor = Actor::new(&config, identity, run_dir);
+        let crowds = |actor: &Actor| -> Vec<usize> {
+            (0..4000).map(|e| actor.episode_crowd(&[0, 0, e])).collect()
+        };
+        // At the first stage there is nothing to review.
+        actor.pedestrians = 0;
+        assert!(crowds(&actor).iter().all(|&c| c == 0));
+        // At the last (10 people), a quarter of the episodes go back to 0 or 5, as often each.
+        actor.pedestrians = 10;
+        let seen = crowds(&actor);
+        let count = |n| seen.iter().filter(|&&c| c == n).count() as f64 / seen.len() as f64;
+        assert!((count(10) - 0.75).abs() < 0.03, "{}", count(10));
+        assert!((count(0) - 0.125).abs() < 0.02 && (count(5) - 0.125).abs() < 0.02);
+        // The choice is the seed's: the same episodes get the same crowds.
+        assert_eq!(seen, crowds(&actor));
+    }
 
     #[test]
     fn the_stored_action_is_the_projected_noisy_action_the_robot_executes() {

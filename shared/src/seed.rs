@@ -27,6 +27,8 @@ pub enum Stream {
     ScanIds = 6,
     /// TD3's target-policy smoothing noise on the learner.
     TargetSmoothing = 7,
+    /// Which episodes of an actor review an earlier curriculum stage.
+    Curriculum = 8,
 }
 
 /// SplitMix64's finaliser: a bijective 64-bit mix.

@@ -104,6 +104,7 @@ impl LearnerConfig {
 #[allow(missing_docs)]
 pub struct CurriculumConfig {
     pub stages: Vec<CurriculumStage>,
+    pub review: f64,
 }
 
 /// One stage of the curriculum: a crowd size, and the greedy success rate that ends it.
@@ -118,6 +119,7 @@ pub struct CurriculumStage {
 impl CurriculumConfig {
     /// Checks `[curriculum]`.
     pub fn check(&self, c: &mut Checker) {
+        c.unit("review", self.review);
         for (i, stage) in self.stages.iter().enumerate() {
             c.require(
                 &format!("stages[{i}].success"),
