@@ -1,5 +1,12 @@
 //! throng-actor: the crowd simulator, the policies that act in it, and the actor process.
 //!
+//! - [`sim`]: the simulator, usable alone (geometry, crowd, ORCA, robot, laser, scenario,
+//!   env, reward).
+//! - [`process`]: the processes of a run: the actor (its loop, n-step returns, exploration,
+//!   transition sender) and the greedy evaluator.
+//! - [`evaluation`] and [`policy`]: a policy on seeded episodes, summarised; the policies.
+//! - [`tools`]: what `actor render`, `bench-sim`, `tune-sfm` and `--protocol` do.
+//!
 //! The simulator: a [`Scenario`] (static geometry in a parry2d BVH, where the robot starts and
 //! where people walk) holds a [`Crowd`] of pedestrians moving by the Helbing–Molnár social
 //! force or by ORCA, a holonomic [`Robot`] and its [`Laser`]; an [`Env`] steps them together and turns
@@ -9,30 +16,13 @@
 //! transitions and pulls weights.
 #![deny(missing_docs)]
 
-pub mod actor_loop;
-pub mod bench;
-pub mod crowd;
-pub mod env;
-pub mod eval;
-pub mod evaluator;
-pub mod geometry;
-pub mod laser;
-pub mod nstep;
-pub mod orca;
+pub mod evaluation;
 pub mod policy;
-pub mod protocol;
-pub mod render;
-pub mod reward;
-pub mod robot;
-pub mod scenario;
-pub mod tune;
+pub mod process;
+pub mod sim;
+pub mod tools;
 
-pub use actor_loop::{Actor, ActorIdentity};
-pub use crowd::Crowd;
-pub use env::Env;
-pub use laser::Laser;
-pub use nstep::NStepBuffer;
 pub use policy::Policy;
-pub use reward::reward;
-pub use robot::Robot;
-pub use scenario::Scenario;
+pub use process::actor::{Actor, ActorIdentity};
+pub use process::nstep::NStepBuffer;
+pub use sim::{Crowd, Env, Laser, Robot, Scenario, reward};

@@ -6,10 +6,10 @@
 //! limits as the learned robot. It sees every person exactly (it needs no laser), which favours
 //! it. Its strength A and range B are tuned, not textbook: see README.md for the grid.
 
-use crate::env::Env;
-use crate::geometry::{Vec2, rotate};
-use crate::orca::{Neighbour, Orca};
-use crate::robot::{ActionGrid, Command};
+use crate::sim::env::Env;
+use crate::sim::geometry::{Vec2, rotate};
+use crate::sim::orca::{Neighbour, Orca};
+use crate::sim::robot::{ActionGrid, Command};
 use burn::prelude::*;
 use throng_shared::config::{Algorithm, BaselineConfig, Config, RobotConfig};
 use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};

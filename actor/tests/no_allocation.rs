@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use throng_actor::Env;
-use throng_actor::bench::SimLoop;
+use throng_actor::tools::bench::SimLoop;
 use throng_shared::Config;
 
 struct Counting;

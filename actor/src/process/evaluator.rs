@@ -11,9 +11,9 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 
-use crate::env::Env;
-use crate::eval::{EpisodeResult, episode_seed, summarize};
+use crate::evaluation::{EpisodeResult, episode_seed, summarize};
 use crate::policy::{LearnedNetwork, LearnedPolicy};
+use crate::sim::env::Env;
 use throng_shared::config::Config;
 use throng_shared::network::device;
 use throng_shared::run::Role;

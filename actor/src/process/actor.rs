@@ -16,7 +16,6 @@
 //! Lockstep mode: each round the actor runs exactly `steps_per_round` env steps, marks its last
 //! batch END_OF_ROUND, and waits for the weights that close the round.
 
-use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
@@ -25,15 +24,15 @@ use anyhow::{Context, Result, bail};
 use burn::prelude::*;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::PortFactory as _;
-use throng_shared::services::PubSubPort;
 
-use crate::env::Env;
-use crate::nstep::{Ending, NStepBuffer, Step};
 use crate::policy::{LearnedNetwork, argmax};
-use crate::robot::Command;
-use throng_shared::config::{ActionNoise, Algorithm, Config, EpsilonSchedule};
-use throng_shared::network::{ObservationBatch, device, project_action};
+use crate::process::exploration::{ExplorationNoise, epsilon, noise_sigma};
+use crate::process::nstep::{Ending, NStepBuffer, Step};
+use crate::process::sender::TransitionSender;
+use crate::sim::env::Env;
+use crate::sim::robot::Command;
+use throng_shared::config::{Algorithm, Config};
+use throng_shared::network::{ObservationBatch, device};
 use throng_shared::run::{ActorReport, CounterFile, Role, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
@@ -52,143 +51,6 @@ pub struct ActorIdentity {
     pub actors: u32,
     /// Distinguishes restarts of the same actor (restarts its batch sequence).
     pub incarnation: u64,
-}
-
-/// The exploration noise of one environment (Gaussian, or Ornstein–Uhlenbeck's state), in
-/// units of the velocity limits.
-#[derive(Debug, Clone)]
-struct ExplorationNoise {
-    state: [f64; ACTION_DIM],
-}
-
-impl ExplorationNoise {
-    /// μ(s) + this step's noise, through the projection μ's own output went through
-    /// (`project_action`): the action the robot executes. Gaussian noise is drawn afresh;
-    /// Ornstein–Uhlenbeck's state x moves by −θx + σ·N(0, 1).
-    fn perturb(
-        &mut self,
-        mu: &[f32],
-        kind: ActionNoise,
-        sigma: f64,
-        theta: f64,
-        rng: &mut Rng,
-    ) -> [f32; ACTION_DIM] {
-        let mut action = [0f32; ACTION_DIM];
-        for ((a, &m), x) in action.iter_mut().zip(mu).zip(&mut self.state) {
-            *x = match kind {
-                ActionNoise::Gaussian => sigma * rng.normal(),
-                ActionNoise::OrnsteinUhlenbeck => *x - theta * *x + sigma * rng.normal(),
-            };
-            *a = (f64::from(m) + *x) as f32;
-        }
-        project_action(&mut action);
-        action
-    }
-}
-
-/// Batches transitions into numbered `TransitionBatch`es and sends them, holding what no
-/// replay server could take in a bounded retry buffer.
-struct TransitionSender {
-    publisher: Publisher<Ipc, TransitionBatch, ()>,
-    service: PubSubPort<TransitionBatch>,
-    staging: Box<TransitionBatch>,
-    retry: VecDeque<Box<TransitionBatch>>,
-    retry_capacity: usize,
-    sequence: u64,
-    sealed: u64,
-    /// `sealed`, kept in the run's reports so that it survives a kill.
-    sent_counter: CounterFile,
-    report_dropped: u64,
-    send_wait: Duration,
-}
-
-impl TransitionSender {
-    fn push(&mut self, transition: Transition, policy_version: u64, round: u64) -> Result<()> {
-        let b = &mut self.staging;
-        b.transitions[b.len as usize] = transition;
-        b.len += 1;
-        if b.len as usize == b.transitions.len() {
-            self.seal_and_send(0, policy_version, round)?;
-        }
-        Ok(())
-    }
-
-    /// Numbers the staging batch and sends it, or queues a copy when no replay server listens
-    /// (or older batches still wait).
-    fn seal_and_send(&mut self, flags: u32, policy_version: u64, round: u64) -> Result<()> {
-        let b = &mut self.staging;
-        b.flags = flags;
-        b.sequence = self.sequence;
-        b.sent_before = self.sealed;
-        b.policy_version = policy_version;
-        b.round = round;
-        self.sequence += 1;
-        self.sealed += u64::from(b.len);
-        self.sent_counter
-            .set(self.sealed)
-            .context("updating the sent counter")?;
-        self.drain()?;
-        if self.retry.is_empty() && self.listening() {
-            if !send(&self.publisher, &self.staging, &mut self.send_wait)? {
-                self.report_dropped += u64::from(self.staging.len);
-            }
-        } else {
-            self.retry.push_back(self.staging.clone());
-            // Bounded: beyond the capacity the oldest queued batches are dropped and counted
-            // (the replay server sees the gap in their sequence and counts them lost too).
-            let mut held: usize = self.retry.iter().map(|b| b.len as usize).sum();
-            while held > self.retry_capacity {
-                if let Some(dropped) = self.retry.pop_front() {
-                    held -= dropped.len as usize;
-                    self.report_dropped += u64::from(dropped.len);
-                }
-            }
-        }
-        self.staging.len = 0;
-        Ok(())
-    }
-
-    fn listening(&self) -> bool {
-        self.service.dynamic_config().number_of_subscribers() > 0
-    }
-
-    /// Sends queued batches, oldest first, while a replay server is subscribed.
-    fn drain(&mut self) -> Result<()> {
-        while let Some(batch) = self.retry.front() {
-            if !self.listening() {
-                return Ok(());
-            }
-            if !send(&self.publisher, batch, &mut self.send_wait)? {
-                self.report_dropped += u64::from(batch.len);
-            }
-            self.retry.pop_front();
-        }
-        Ok(())
-    }
-}
-
-/// Copies `batch` into shared memory and sends it, blocking while the subscriber's buffer is
-/// full (back-pressure); the time blocked is added to `wait`. Returns false when a stopping
-/// actor gave up waiting (the batch is then not delivered).
-fn send(
-    publisher: &Publisher<Ipc, TransitionBatch, ()>,
-    batch: &TransitionBatch,
-    wait: &mut Duration,
-) -> Result<bool> {
-    let start = Instant::now();
-    let result = services::send_retrying(publisher, batch);
-    *wait += start.elapsed();
-    match result {
-        Ok(0) => {
-            // The subscriber left between the check and the send: the replay server counts the
-            // batch as lost by its sequence gap when it comes back.
-            tracing::warn!("a transitions batch found no subscriber");
-            Ok(true)
-        }
-        Ok(_) => Ok(true),
-        Err(iceoryx2::port::SendError::UnableToDeliver) => Ok(false),
-        Err(e) => Err(e).context("sending transitions"),
-    }
 }
 
 /// The actor: environments, network, exploration and services.
@@ -292,45 +154,17 @@ impl Actor {
         curriculum.stages[rng.below(stage as u64) as usize].pedestrians
     }
 
-    /// ε of environment `env` of this actor now (DQN). The Ape-X ladder
-    /// ε_j = base^(1 + α·j/(N − 1)) runs over all N = actors × envs environments of the run
-    /// (j = actor · envs + env): Ape-X spread it over hundreds of actors, and a ladder over two
-    /// actors would leave half the data nearly greedy. During the first
-    /// `exploration.warmup_steps` env steps of the actor, ε falls linearly from 1 to ε_j: the
-    /// greedy policy of a fresh network repeats one command everywhere.
+    /// ε of environment `env` of this actor now (DQN): see [`epsilon`].
     pub fn epsilon(&self, env: usize) -> f64 {
-        let x = &self.config.exploration;
-        match x.schedule {
-            EpsilonSchedule::ApeX => {
-                let envs = self.envs.len() as u64;
-                let n = u64::from(self.identity.actors.max(1)) * envs;
-                let j = u64::from(self.identity.actor_id) * envs + env as u64;
-                let spread = if n > 1 {
-                    j as f64 / (n - 1) as f64
-                } else {
-                    0.0
-                };
-                let ladder = x.base.powf(1.0 + x.alpha * spread);
-                // Warm-up: from 1 (every command tried everywhere) down to the ladder.
-                let warm = if x.warmup_steps > 0 {
-                    (1.0 - self.report.env_steps as f64 / x.warmup_steps as f64).max(0.0)
-                } else {
-                    0.0
-                };
-                ladder + (1.0 - ladder) * warm
-            }
-            EpsilonSchedule::Linear => {
-                let frac = (self.report.env_steps as f64 / x.linear_steps.max(1) as f64).min(1.0);
-                x.linear_start + (x.linear_end - x.linear_start) * frac
-            }
-        }
+        let envs = self.envs.len() as u64;
+        let slot = u64::from(self.identity.actor_id) * envs + env as u64;
+        let slots = u64::from(self.identity.actors.max(1)) * envs;
+        epsilon(&self.config.exploration, slot, slots, self.report.env_steps)
     }
 
-    /// σ of the exploration noise now (DDPG).
+    /// σ of the exploration noise now (DDPG and TD3): see [`noise_sigma`].
     fn noise_sigma(&self) -> f64 {
-        let d = &self.config.ddpg;
-        let frac = (self.report.env_steps as f64 / d.noise_decay_steps.max(1) as f64).min(1.0);
-        d.noise_sigma + (d.noise_sigma_min - d.noise_sigma) * frac
+        noise_sigma(&self.config.ddpg, self.report.env_steps)
     }
 
     /// The exploration rate of environment `env`, reported with its episodes: ε, or the noise σ.
@@ -550,19 +384,15 @@ impl Actor {
         let counter_path = self
             .run_dir
             .sent_counter_file(self.identity.actor_id, std::process::id());
-        let mut sender = TransitionSender {
+        let sent_counter = CounterFile::create(&counter_path)
+            .with_context(|| format!("creating {}", counter_path.display()))?;
+        let mut sender = TransitionSender::new(
             publisher,
-            service: transitions,
+            transitions,
             staging,
-            retry: VecDeque::new(),
-            retry_capacity: self.config.actor.retry_buffer,
-            sequence: 0,
-            sealed: 0,
-            sent_counter: CounterFile::create(&counter_path)
-                .with_context(|| format!("creating {}", counter_path.display()))?,
-            report_dropped: 0,
-            send_wait: Duration::ZERO,
-        };
+            self.config.actor.retry_buffer,
+            sent_counter,
+        );
 
         // Act only with the learner's weights: wait for the first version (history 1 delivers
         // the current one to a late or restarted actor).
@@ -625,7 +455,7 @@ impl Actor {
                     self.poll_weights(&weights_sub)?;
                 }
                 self.vector_step(&mut sender, &episodes)?;
-                if !sender.retry.is_empty() {
+                if sender.held() > 0 {
                     sender.drain()?;
                 }
                 vector_steps += 1;
@@ -636,7 +466,7 @@ impl Actor {
                 tracing::info!(
                     env_steps = self.report.env_steps,
                     steps_per_s = rate.round(),
-                    sent = sender.sealed,
+                    sent = sender.sealed(),
                     episodes = self.report.episodes,
                     weights = self.version,
                     "progress"
@@ -652,23 +482,23 @@ impl Actor {
     /// report.
     fn finish(mut self, sender: &mut TransitionSender) -> Result<ActorReport> {
         self.flush_pending(sender)?;
-        if sender.staging.len > 0 {
+        if sender.staged() > 0 {
             sender.seal_and_send(0, self.version, self.round)?;
         }
         // A last (possibly empty) batch tells the replay server how many were sent in all, so
         // it can count any lost at the end too.
         sender.seal_and_send(0, self.version, self.round)?;
         let deadline = Instant::now() + Duration::from_secs(2);
-        while !sender.retry.is_empty() && Instant::now() < deadline {
+        while sender.held() > 0 && Instant::now() < deadline {
             sender.drain()?;
             std::thread::sleep(Duration::from_millis(10));
         }
-        let unsent: u64 = sender.retry.iter().map(|b| u64::from(b.len)).sum();
+        let unsent = sender.held();
         if unsent > 0 {
             tracing::warn!("{unsent} transitions could not be delivered before exit");
         }
-        self.report.transitions_sent = sender.sealed;
-        self.report.batches_sent = sender.sequence;
+        self.report.transitions_sent = sender.sealed();
+        self.report.batches_sent = sender.batches();
         self.report.transitions_dropped = sender.report_dropped + unsent;
         self.report.send_wait = sender.send_wait.as_secs_f64();
         self.report.mean_weights_lag = if self.lag_count > 0 {
@@ -762,36 +592,5 @@ mod tests {
         assert!((count(0) - 0.125).abs() < 0.02 && (count(5) - 0.125).abs() < 0.02);
         // The choice is the seed's: the same episodes get the same crowds.
         assert_eq!(seen, crowds(&actor));
-    }
-
-    #[test]
-    fn the_stored_action_is_the_projected_noisy_action_the_robot_executes() {
-        let limits = Config::default().robot;
-        let mut rng = Rng::new(1);
-        for kind in [ActionNoise::Gaussian, ActionNoise::OrnsteinUhlenbeck] {
-            let mut noise = ExplorationNoise {
-                state: [0.0; ACTION_DIM],
-            };
-            for _ in 0..1000 {
-                // μ(s) anywhere on the unit disc, noise large enough to leave it often.
-                let mu = [rng.range(-0.8, 0.8) as f32, rng.range(-0.8, 0.8) as f32];
-                let mut draws = rng.clone();
-                let action = noise.perturb(&mu, kind, 0.5, 0.15, &mut rng);
-                assert!(action[0].hypot(action[1]) <= 1.0 + 1e-6, "{action:?}");
-                // What the actor stores (`command.normalized`) is this action, bit for bit.
-                let command = Command::from_normalized(&action, &limits);
-                assert_eq!(command.normalized(&limits), action);
-                assert!(command.vx.hypot(command.vy) <= limits.max_speed * (1.0 + 1e-6));
-                if kind == ActionNoise::Gaussian {
-                    // ... and it is project(μ + σ·N(0, 1)).
-                    let mut expected = [0f32; ACTION_DIM];
-                    for (e, m) in expected.iter_mut().zip(mu) {
-                        *e = (f64::from(m) + 0.5 * draws.normal()) as f32;
-                    }
-                    project_action(&mut expected);
-                    assert_eq!(action, expected);
-                }
-            }
-        }
     }
 }

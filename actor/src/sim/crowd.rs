@@ -21,8 +21,8 @@
 //! With ORCA the walls are the same hard constraint, and so is contact between pedestrians:
 //! overlapping discs are pushed apart after each step (see [`Crowd::step`]).
 
-use crate::geometry::{StaticMap, Vec2};
-use crate::orca::{Neighbour, Orca};
+use crate::sim::geometry::{StaticMap, Vec2};
+use crate::sim::orca::{Neighbour, Orca};
 use throng_shared::config::{CrowdConfig, CrowdModel, PedestrianConfig};
 
 /// Another body the pedestrians react to (the robot, when visible).
@@ -311,7 +311,7 @@ impl ForceParams {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Segment;
+    use crate::sim::geometry::Segment;
     use throng_shared::config::Config;
 
     fn config() -> PedestrianConfig {

@@ -8,9 +8,9 @@ use anyhow::{Context, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::env::Env;
-use crate::geometry::Vec2;
 use crate::policy::Policy;
+use crate::sim::env::Env;
+use crate::sim::geometry::Vec2;
 use throng_shared::wire::Outcome;
 
 /// Positions over one episode.

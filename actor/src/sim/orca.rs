@@ -13,7 +13,7 @@
 //! And where the fallback leaves people overlapping (in jams of 20), the crowd pushes them
 //! apart (`Crowd::separate_overlaps`).
 
-use crate::geometry::{StaticMap, Vec2};
+use crate::sim::geometry::{StaticMap, Vec2};
 use throng_shared::config::OrcaConfig;
 
 /// A boundary of the permitted velocities: those `v` with det(direction, point − v) ≤ 0, i.e.

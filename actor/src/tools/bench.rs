@@ -7,11 +7,11 @@
 
 use std::time::Instant;
 
-use crate::env::Env;
-use crate::geometry::{Segment, StaticMap, Vec2};
-use crate::laser::{Disc, Laser};
-use crate::nstep::{Ending, NStepBuffer, Step};
-use crate::robot::ActionGrid;
+use crate::process::nstep::{Ending, NStepBuffer, Step};
+use crate::sim::env::Env;
+use crate::sim::geometry::{Segment, StaticMap, Vec2};
+use crate::sim::laser::{Disc, Laser};
+use crate::sim::robot::ActionGrid;
 use throng_shared::config::Config;
 use throng_shared::seed::Rng;
 use throng_shared::wire::Transition;

@@ -1,7 +1,7 @@
 //! The holonomic robot: a disc driven by body-frame velocity commands (v_x, v_y, ω) under speed
 //! and acceleration limits, and the discrete command grid DQN chooses from.
 
-use crate::geometry::{Vec2, rotate};
+use crate::sim::geometry::{Vec2, rotate};
 use throng_shared::config::RobotConfig;
 use throng_shared::network::project_action;
 use throng_shared::wire::ACTION_DIM;

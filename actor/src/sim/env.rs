@@ -5,12 +5,12 @@
 //! (collisions and arrival are checked after each), the laser scans, the observation shifts in the new
 //! scan, and the reward and the episode's statistics are updated. Nothing is allocated per step.
 
-use crate::crowd::{Body, Crowd};
-use crate::geometry::{Vec2, rotate};
-use crate::laser::{Disc, Laser};
-use crate::reward::{StepEvents, reward};
-use crate::robot::{Command, Robot};
-use crate::scenario::Scenario;
+use crate::sim::crowd::{Body, Crowd};
+use crate::sim::geometry::{Vec2, rotate};
+use crate::sim::laser::{Disc, Laser};
+use crate::sim::reward::{StepEvents, reward};
+use crate::sim::robot::{Command, Robot};
+use crate::sim::scenario::Scenario;
 use throng_shared::config::{Config, EpisodeConfig, RewardConfig};
 use throng_shared::seed::{Rng, mix64};
 use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM};

@@ -11,8 +11,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde::Serialize;
 
-use crate::env::Env;
 use crate::policy::Policy;
+use crate::sim::env::Env;
 use throng_shared::config::Config;
 use throng_shared::run::EvalSummary;
 use throng_shared::seed::{Rng, Stream, derive};

@@ -8,8 +8,8 @@
 //! - `custom`: the geometry of `scenario.segments` / `scenario.polygons`, the robot's start and
 //!   waypoint from the config, people walking between the configured waypoints.
 
-use crate::crowd::Crowd;
-use crate::geometry::{Segment, StaticMap, Vec2, polygon_segments};
+use crate::sim::crowd::Crowd;
+use crate::sim::geometry::{Segment, StaticMap, Vec2, polygon_segments};
 use throng_shared::config::{Config, CrowdModel, PedestrianConfig, ScenarioConfig, ScenarioKind};
 use throng_shared::seed::Rng;
 

@@ -5,7 +5,7 @@
 //! sensor, so a scan costs about one ray test per beam per obstacle side instead of one per
 //! beam per obstacle. parry2d's `cast_ray` is the oracle in the tests.
 
-use crate::geometry::{StaticMap, Vec2, cross, wrap_angle};
+use crate::sim::geometry::{StaticMap, Vec2, cross, wrap_angle};
 use std::f64::consts::{PI, TAU};
 use throng_shared::config::LaserConfig;
 use throng_shared::seed::Rng;
@@ -209,7 +209,7 @@ impl Laser {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Segment;
+    use crate::sim::geometry::Segment;
     use nalgebra::{Isometry2, Point2, Vector2};
     use parry2d_f64::query::{Ray, RayCast};
     use parry2d_f64::shape::{Ball, Segment as ParrySegment};

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::eval::{evaluate, summarize};
+use crate::evaluation::{evaluate, summarize};
 use crate::policy::{Policy, SocialForceRobot};
 use throng_shared::config::Config;
 
