@@ -29,9 +29,9 @@ use crate::policy::{LearnedNetwork, argmax};
 use crate::process::exploration::{ExplorationNoise, epsilon, noise_sigma};
 use crate::process::nstep::{Ending, NStepBuffer, Step};
 use crate::process::sender::TransitionSender;
-use crate::sim::env::Env;
+use crate::sim::env::{Env, StepResult};
 use crate::sim::robot::Command;
-use throng_shared::config::{Algorithm, Config};
+use throng_shared::config::{Algorithm, Config, RobotConfig};
 use throng_shared::network::{ObservationBatch, device};
 use throng_shared::run::{ActorReport, CounterFile, Role, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
@@ -41,6 +41,49 @@ use throng_shared::wire::{
     ACTION_DIM, END_OF_ROUND, EpisodeStats, LAYOUT_VERSION, MAX_PRIORITY, NO_ACTION_INDEX,
     NO_PRIORITY, Transition, TransitionBatch, WeightsHeader,
 };
+
+/// What the actor chose for one environment's step.
+#[derive(Debug, Clone, Copy)]
+pub struct ActionTaken {
+    /// The command the robot executes.
+    pub command: Command,
+    /// Its index in the discrete grid (`NO_ACTION_INDEX` for a continuous action).
+    pub action_index: u32,
+    /// Q(s, a) of the choice (0 without a Q-network).
+    pub q_taken: f32,
+}
+
+/// One environment's step as an actor takes it: the env steps under the command, and the
+/// n-step buffer emits to `emit` the transitions that step completes, with their Q(s, a) and
+/// whether the episode ended at this step. The actor loop and the
+/// simulator benchmark (and so the zero-allocation test) share it.
+pub fn step_env(
+    env: &mut Env,
+    nstep: &mut NStepBuffer,
+    taken: ActionTaken,
+    limits: &RobotConfig,
+    mut emit: impl FnMut(Transition, f32, bool),
+) -> StepResult {
+    let obs = *env.observation();
+    let result = env.step(taken.command);
+    let ending = result.outcome.map(|_| {
+        if result.terminal() {
+            Ending::Terminal
+        } else {
+            Ending::Truncated
+        }
+    });
+    let step = Step {
+        obs,
+        action: taken.command.normalized(limits),
+        action_index: taken.action_index,
+        reward: result.reward,
+        q_taken: taken.q_taken,
+    };
+    let ended = ending.is_some();
+    nstep.push(step, env.observation(), ending, |t, q| emit(t, q, ended));
+    result
+}
 
 /// Who this actor is within the run.
 #[derive(Debug, Clone)]
@@ -241,7 +284,6 @@ impl Actor {
         let sigma = self.noise_sigma();
         let initial_priorities = self.config.actor.initial_priorities;
         let (theta, noise_kind) = (self.config.ddpg.ou_theta, self.config.ddpg.noise);
-        let limits = self.config.robot.clone();
 
         for i in 0..self.envs.len() {
             let row = &self.outputs[i * width..(i + 1) * width];
@@ -271,48 +313,43 @@ impl Actor {
                     );
                     // The transition stores `command.normalized`: exactly this action.
                     (
-                        Command::from_normalized(&action, &limits),
+                        Command::from_normalized(&action, &self.config.robot),
                         NO_ACTION_INDEX,
                         0.0,
                     )
                 }
             };
 
-            let obs = *self.envs[i].observation();
-            let result = self.envs[i].step(command);
-            self.report.env_steps += 1;
-            let ending = result.outcome.map(|_| {
-                if result.terminal() {
-                    Ending::Terminal
-                } else {
-                    Ending::Truncated
-                }
-            });
-            let step = Step {
-                obs,
-                action: command.normalized(&limits),
-                action_index,
-                reward: result.reward,
-                q_taken,
-            };
             let discrete = action_index != NO_ACTION_INDEX;
             let (awaiting, version, round) = (&mut self.awaiting[i], self.version, self.round);
             let mut send_error = None;
-            self.nstep[i].push(step, self.envs[i].observation(), ending, |mut t, q| {
-                if !(discrete && initial_priorities) {
-                    t.priority = NO_PRIORITY;
-                } else if t.discount == 0.0 {
-                    t.priority = (t.reward - q).abs().min(MAX_PRIORITY);
-                } else if ending.is_none() {
-                    awaiting.push((t, q));
-                    return;
-                }
-                // A timeout's last state is never fed to the network: the replay server gives
-                // those transitions its current maximum priority.
-                if let Err(e) = sender.push(t, version, round) {
-                    send_error.get_or_insert(e);
-                }
-            });
+            let taken = ActionTaken {
+                command,
+                action_index,
+                q_taken,
+            };
+            let result = step_env(
+                &mut self.envs[i],
+                &mut self.nstep[i],
+                taken,
+                &self.config.robot,
+                |mut t, q, ended| {
+                    if !(discrete && initial_priorities) {
+                        t.priority = NO_PRIORITY;
+                    } else if t.discount == 0.0 {
+                        t.priority = (t.reward - q).abs().min(MAX_PRIORITY);
+                    } else if !ended {
+                        awaiting.push((t, q));
+                        return;
+                    }
+                    // A timeout's last state is never fed to the network: the replay server
+                    // gives those transitions its current maximum priority.
+                    if let Err(e) = sender.push(t, version, round) {
+                        send_error.get_or_insert(e);
+                    }
+                },
+            );
+            self.report.env_steps += 1;
             if let Some(e) = send_error {
                 return Err(e);
             }

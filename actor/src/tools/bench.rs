@@ -7,14 +7,14 @@
 
 use std::time::Instant;
 
-use crate::process::nstep::{Ending, NStepBuffer, Step};
+use crate::process::actor::{ActionTaken, step_env};
+use crate::process::nstep::NStepBuffer;
 use crate::sim::env::Env;
 use crate::sim::geometry::{Segment, StaticMap, Vec2};
 use crate::sim::laser::{Disc, Laser};
 use crate::sim::robot::ActionGrid;
 use throng_shared::config::Config;
 use throng_shared::seed::Rng;
-use throng_shared::wire::Transition;
 
 /// Measured figures.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -33,8 +33,8 @@ pub struct SimBench {
     pub micros_per_scan: f64,
 }
 
-/// What an actor does per step besides the network: a fixed cycle of grid commands, the env
-/// step, and the n-step assembly.
+/// What an actor does per step besides the network: a fixed cycle of grid commands through
+/// the actor's own [`step_env`] (the env step and the n-step assembly).
 pub struct SimLoop {
     grid: ActionGrid,
     nstep: NStepBuffer,
@@ -63,27 +63,14 @@ impl SimLoop {
         for _ in 0..steps {
             let index = (self.step as usize / 7) % self.grid.len();
             self.step += 1;
-            let command = self.grid.command(index);
-            let obs = *env.observation();
-            let result = env.step(command);
-            let ending = result.outcome.map(|_| {
-                if result.terminal() {
-                    Ending::Terminal
-                } else {
-                    Ending::Truncated
-                }
-            });
-            let step = Step {
-                obs,
-                action: command.normalized(&self.limits),
+            let taken = ActionTaken {
+                command: self.grid.command(index),
                 action_index: index as u32,
-                reward: result.reward,
                 q_taken: 0.0,
             };
-            self.nstep
-                .push(step, env.observation(), ending, |t: Transition, _| {
-                    emitted += u64::from(t.steps)
-                });
+            let result = step_env(env, &mut self.nstep, taken, &self.limits, |t, _, _| {
+                emitted += u64::from(t.steps)
+            });
             if result.outcome.is_some() {
                 self.episode += 1;
                 env.reset(self.episode);
