@@ -12,33 +12,21 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use serde::Serialize;
 
 use crate::policy::Policy;
-use crate::sim::env::Env;
+use crate::sim::env::{Env, EpisodeSummary};
 use throng_shared::config::Config;
 use throng_shared::run::EvalSummary;
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::wire::Outcome;
 
-/// One evaluated episode.
+/// One evaluated episode: how it ended, how long it took, and the env's summary of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeResult {
     /// How it ended.
     pub outcome: Outcome,
     /// Simulated seconds.
     pub duration: f64,
-    /// Sum of rewards.
-    pub total_reward: f64,
-    /// Metres travelled.
-    pub path_length: f64,
-    /// Smallest edge gap to a person (infinite with nobody around).
-    pub min_gap: f64,
-    /// Steps with a person inside the discomfort distance.
-    pub discomfort_steps: u32,
-    /// Steps with a person inside CrowdNav's discomfort distance (0.2 m).
-    pub danger_steps: u32,
-    /// The sum over those steps of the smallest gap.
-    pub danger_gap_sum: f64,
-    /// Steps.
-    pub steps: u32,
+    /// Steps, return, path, gaps and discomfort, as the env counted them.
+    pub summary: EpisodeSummary,
 }
 
 /// Runs one episode of `seed` under `policy`.
@@ -61,13 +49,7 @@ impl EpisodeResult {
         EpisodeResult {
             outcome,
             duration: f64::from(s.steps) * env.step_time(),
-            total_reward: s.total_reward,
-            path_length: s.path_length,
-            min_gap: s.min_gap,
-            discomfort_steps: s.discomfort_steps,
-            danger_steps: s.danger_steps,
-            danger_gap_sum: s.danger_gap_sum,
-            steps: s.steps,
+            summary: *s,
         }
     }
 }
@@ -136,8 +118,8 @@ pub fn summarize(
         .iter()
         .filter(|r| r.outcome == Outcome::Success)
         .collect();
-    let steps: u64 = results.iter().map(|r| u64::from(r.steps)).sum();
-    let danger_steps: u32 = results.iter().map(|r| r.danger_steps).sum();
+    let steps: u64 = results.iter().map(|r| u64::from(r.summary.steps)).sum();
+    let danger_steps: u32 = results.iter().map(|r| r.summary.danger_steps).sum();
     EvalSummary {
         policy: policy.to_string(),
         scenario: name_of(config.scenario.name),
@@ -160,24 +142,28 @@ pub fn summarize(
             &successes.iter().map(|r| r.duration).collect::<Vec<_>>(),
             seed,
         ),
-        mean_return: results.iter().map(|r| r.total_reward).sum::<f64>() / n,
+        mean_return: results.iter().map(|r| r.summary.total_reward).sum::<f64>() / n,
         discomfort_frequency: results
             .iter()
-            .map(|r| f64::from(r.discomfort_steps))
+            .map(|r| f64::from(r.summary.discomfort_steps))
             .sum::<f64>()
             / steps.max(1) as f64,
         danger_frequency: f64::from(danger_steps) / steps.max(1) as f64,
         mean_gap_in_danger: (danger_steps > 0).then(|| {
-            results.iter().map(|r| r.danger_gap_sum).sum::<f64>() / f64::from(danger_steps)
+            results
+                .iter()
+                .map(|r| r.summary.danger_gap_sum)
+                .sum::<f64>()
+                / f64::from(danger_steps)
         }),
         mean_min_gap: mean(
             results
                 .iter()
-                .map(|r| r.min_gap)
+                .map(|r| r.summary.min_gap)
                 .filter(|g| g.is_finite())
                 .collect(),
         ),
-        mean_path_length: mean(successes.iter().map(|r| r.path_length).collect()),
+        mean_path_length: mean(successes.iter().map(|r| r.summary.path_length).collect()),
     }
 }
 

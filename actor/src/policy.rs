@@ -7,7 +7,7 @@
 //! it. Its strength A and range B are tuned, not textbook: see README.md for the grid.
 
 use crate::sim::env::Env;
-use crate::sim::geometry::{Vec2, rotate};
+use crate::sim::geometry::Vec2;
 use crate::sim::orca::{Neighbour, Orca};
 use crate::sim::robot::{ActionGrid, Command};
 use burn::prelude::*;
@@ -83,12 +83,7 @@ impl SocialForceRobot {
         if s > self.limits.max_speed {
             v *= self.limits.max_speed / s;
         }
-        let body = rotate(v, -robot.heading);
-        Command {
-            vx: body.x,
-            vy: body.y,
-            omega: 0.0,
-        }
+        Command::from_world_velocity(v, robot.heading)
     }
 }
 
@@ -136,12 +131,7 @@ impl OrcaRobot {
             env.step_time(),
             env.scenario().map(),
         );
-        let body = rotate(v, -robot.heading);
-        Command {
-            vx: body.x,
-            vy: body.y,
-            omega: 0.0,
-        }
+        Command::from_world_velocity(v, robot.heading)
     }
 }
 

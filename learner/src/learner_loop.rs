@@ -21,7 +21,7 @@ use crate::checkpoint::{CheckpointReader, CheckpointWriter, prune};
 use crate::dqn::UpdateOutput;
 use crate::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
 use crate::optim::training_device;
-use crate::pipeline::{Delivery, Demand, Pipeline};
+use crate::pipeline::{Delivery, Demand, Fetched, Pipeline};
 use crate::plots::Plots;
 use throng_shared::config::Config;
 use throng_shared::run::checkpoint::POLICY_FILE;
@@ -247,7 +247,7 @@ impl Learner {
             .subscriber_builder()
             .create()
             .context("subscribing to evaluations")?;
-        let mut metrics = MetricsWriter::open(&self.run_dir.metrics_file())
+        let metrics = MetricsWriter::open(&self.run_dir.metrics_file())
             .with_context(|| format!("opening {}", self.run_dir.metrics_file().display()))?;
 
         // The actors act only once weights arrive: publish the initial (or resumed) ones now.
@@ -259,14 +259,17 @@ impl Learner {
             "weights published; learning"
         );
         let pipeline = Pipeline::spawn(&self.config, ns);
-        let mut plots = Plots::new(self.run_dir.plots_dir());
+        let mut records = Records {
+            metrics,
+            plots: Plots::new(self.run_dir.plots_dir()),
+        };
         let plot_every = Duration::from_secs_f64(self.config.learner.plot_interval);
         let mut last_plot = Instant::now();
 
         let started = Instant::now();
         let mut period = Period::new();
         let mut replay = ReplayStats::default();
-        let mut fixed_states: Option<(burn::prelude::Tensor<3>, burn::prelude::Tensor<2>)> = None;
+        let mut fixed_states: Option<FixedStates> = None;
         let mut data_wait = Duration::ZERO;
         let mut pending_episodes: Vec<EpisodeStats> = Vec::new();
         let lockstep = self.config.lockstep.clone();
@@ -300,8 +303,8 @@ impl Learner {
             while let Some(sample) = evaluations.receive().context("receiving evaluations")? {
                 let result = *sample.payload();
                 let record = eval_record(&result);
-                plots.add_eval(&record);
-                metrics.write(&Record::Eval(record))?;
+                records.plots.add_eval(&record);
+                records.metrics.write(&Record::Eval(record))?;
                 self.advance_curriculum(&result);
             }
             if lockstep.enabled {
@@ -327,12 +330,7 @@ impl Learner {
                     let Delivery::Batch(fetched) = delivery else {
                         break; // below min_size: this round makes no updates
                     };
-                    fixed_states.get_or_insert_with(|| {
-                        (fetched.batch.scans.clone(), fetched.batch.state.clone())
-                    });
-                    let out = self.update(&fetched.batch);
-                    self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
-                    period.add(&out);
+                    self.learn(&fetched, &mut fixed_states, &priorities_pub, &mut period)?;
                 }
                 self.state.round = round;
                 // Episodes are written per round, in a fixed order, so the file does not depend
@@ -341,46 +339,29 @@ impl Learner {
                     pending_episodes.push(*sample.payload());
                 }
                 pending_episodes.sort_by_key(|e| (e.round, e.actor_id, e.env_id, e.episode));
-                for e in pending_episodes.drain(..) {
-                    self.state.episodes += 1;
-                    self.state.env_steps += u64::from(e.steps);
-                    period.window.add(&e, self.state.weights_version);
-                    metrics.write(&Record::Episode(episode_record(&e)))?;
-                }
+                self.record_episodes(&mut pending_episodes, &mut period, &mut records)?;
                 self.publish_weights(&weights_pub)?;
-                let record = self.learner_record(
+                let clock = (started, data_wait);
+                self.report(
                     &mut period,
                     &replay,
                     fixed_states.as_ref(),
-                    started,
-                    data_wait,
-                );
-                plots.add_learner(&record);
-                self.send_status(&status_pub, &record);
-                metrics.write(&Record::Learner(record))?;
-                metrics.flush()?;
+                    clock,
+                    &mut records,
+                    &status_pub,
+                )?;
                 if lockstep.rounds > 0 && round >= lockstep.rounds {
                     break;
                 }
                 continue;
             }
 
-            for e in pending_episodes.drain(..) {
-                self.state.episodes += 1;
-                self.state.env_steps += u64::from(e.steps);
-                period.window.add(&e, self.state.weights_version);
-                metrics.write(&Record::Episode(episode_record(&e)))?;
-            }
+            self.record_episodes(&mut pending_episodes, &mut period, &mut records)?;
             let wait = Instant::now();
             let delivery = pipeline.next(Duration::from_millis(10))?;
             data_wait += wait.elapsed();
             if let Some(Delivery::Batch(fetched)) = delivery {
-                fixed_states.get_or_insert_with(|| {
-                    (fetched.batch.scans.clone(), fetched.batch.state.clone())
-                });
-                let out = self.update(&fetched.batch);
-                self.send_priorities(&priorities_pub, &fetched.batch.keys, &out)?;
-                period.add(&out);
+                self.learn(&fetched, &mut fixed_states, &priorities_pub, &mut period)?;
                 if self
                     .state
                     .updates
@@ -402,27 +383,25 @@ impl Learner {
             }
             if last_plot.elapsed() >= plot_every {
                 last_plot = Instant::now();
-                plots.draw();
+                records.plots.draw();
             }
             if period.started.elapsed() >= report_every {
-                let record = self.learner_record(
+                let clock = (started, data_wait);
+                self.report(
                     &mut period,
                     &replay,
                     fixed_states.as_ref(),
-                    started,
-                    data_wait,
-                );
-                plots.add_learner(&record);
-                self.send_status(&status_pub, &record);
-                metrics.write(&Record::Learner(record))?;
-                metrics.flush()?;
+                    clock,
+                    &mut records,
+                    &status_pub,
+                )?;
             }
         }
 
         drop(pipeline);
-        plots.draw();
+        records.plots.draw();
         let dir = self.checkpoint()?;
-        metrics.flush()?;
+        records.metrics.flush()?;
         let elapsed = started.elapsed().as_secs_f64().max(1e-9);
         let report = LearnerReport {
             updates: self.state.updates,
@@ -467,11 +446,64 @@ impl Learner {
         }
     }
 
+    /// Counts and writes the finished episodes in `pending`, in their order.
+    fn record_episodes(
+        &mut self,
+        pending: &mut Vec<EpisodeStats>,
+        period: &mut Period,
+        records: &mut Records,
+    ) -> Result<()> {
+        for e in pending.drain(..) {
+            self.state.episodes += 1;
+            self.state.env_steps += u64::from(e.steps);
+            period.window.add(&e, self.state.weights_version);
+            records
+                .metrics
+                .write(&Record::Episode(episode_record(&e)))?;
+        }
+        Ok(())
+    }
+
+    /// One update on `fetched`, its new priorities sent back. The first batch's states become
+    /// the fixed states of the Q diagnostics.
+    fn learn(
+        &mut self,
+        fetched: &Fetched,
+        fixed: &mut Option<FixedStates>,
+        priorities: &Publisher<Ipc, [PriorityUpdate], ()>,
+        period: &mut Period,
+    ) -> Result<()> {
+        fixed.get_or_insert_with(|| (fetched.batch.scans.clone(), fetched.batch.state.clone()));
+        let out = self.update(&fetched.batch);
+        self.send_priorities(priorities, &fetched.batch.keys, &out)?;
+        period.add(&out);
+        Ok(())
+    }
+
+    /// Ends the report period: its record goes to the metrics, the plots and the status
+    /// service. `clock`: when the learner started, and how long it has waited for data.
+    fn report(
+        &mut self,
+        period: &mut Period,
+        replay: &ReplayStats,
+        fixed: Option<&FixedStates>,
+        clock: (Instant, Duration),
+        records: &mut Records,
+        status: &Publisher<Ipc, LearnerStatus, ()>,
+    ) -> Result<()> {
+        let record = self.learner_record(period, replay, fixed, clock.0, clock.1);
+        records.plots.add_learner(&record);
+        self.send_status(status, &record);
+        records.metrics.write(&Record::Learner(record))?;
+        records.metrics.flush()?;
+        Ok(())
+    }
+
     fn learner_record(
         &self,
         period: &mut Period,
         replay: &ReplayStats,
-        fixed: Option<&(burn::prelude::Tensor<3>, burn::prelude::Tensor<2>)>,
+        fixed: Option<&FixedStates>,
         started: Instant,
         data_wait: Duration,
     ) -> LearnerRecord {
@@ -512,6 +544,15 @@ impl Learner {
         *period = Period::new();
         record
     }
+}
+
+/// The states of the first sampled batch, on which the mean max-Q is followed (thesis Fig. 4.3).
+type FixedStates = (burn::prelude::Tensor<3>, burn::prelude::Tensor<2>);
+
+/// What the loop writes as it goes: `metrics.jsonl` and the learning curves.
+struct Records {
+    metrics: MetricsWriter,
+    plots: Plots,
 }
 
 /// Sums over one report period.

@@ -32,6 +32,17 @@ impl Command {
         ]
     }
 
+    /// The command that moves the robot, facing `heading`, at `velocity` in the world frame
+    /// without turning.
+    pub fn from_world_velocity(velocity: Vec2, heading: f64) -> Self {
+        let body = rotate(velocity, -heading);
+        Command {
+            vx: body.x,
+            vy: body.y,
+            omega: 0.0,
+        }
+    }
+
     /// The command from a continuous action in units of the limits (DDPG, TD3), through the
     /// one projection the networks use too ([`project_action`]): components into [-1, 1], the
     /// linear speed to `max_speed`. `normalized` of the result gives the projected action back.
