@@ -316,17 +316,6 @@ pub enum RejectReason {
 }
 
 impl RejectReason {
-    /// Every reason, in discriminant order.
-    pub const ALL: [RejectReason; 7] = [
-        RejectReason::NonFinite,
-        RejectReason::RangeOutOfBounds,
-        RejectReason::LayoutVersion,
-        RejectReason::ActionOutOfSpace,
-        RejectReason::BadDiscount,
-        RejectReason::MalformedBatch,
-        RejectReason::BadPriority,
-    ];
-
     /// The name used in logs and metrics.
     pub fn name(self) -> &'static str {
         match self {
@@ -341,8 +330,8 @@ impl RejectReason {
     }
 }
 
-/// Number of [`RejectReason`]s.
-pub const REJECT_REASONS: usize = RejectReason::ALL.len();
+/// Number of [`RejectReason`]s (the discriminants run from 0 to the last one).
+pub const REJECT_REASONS: usize = RejectReason::BadPriority as usize + 1;
 
 /// One `replay-stats` message: the replay server's counters.
 #[derive(
