@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use throng_learner::plots::Plots;
+use throng_learner::plots::{Plots, XAxis};
 use throng_learner::{Learner, bench};
 use throng_shared::RunNamespace;
 use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
@@ -38,6 +38,9 @@ enum Command {
     Plot {
         /// The run directory (runs/<run-id>).
         run_dir: PathBuf,
+        /// What runs along the x axis.
+        #[arg(long, value_enum, default_value_t = XAxis::Updates)]
+        x: XAxis,
     },
     /// Draw the greedy success of several runs (seeds) against env steps and wall-clock minutes:
     /// each run a thin line, their mean bold.
@@ -102,9 +105,9 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", out.display());
             Ok(())
         }
-        Command::Plot { run_dir } => {
+        Command::Plot { run_dir, x } => {
             let metrics = run_dir.join("metrics.jsonl");
-            let plots = Plots::from_metrics(run_dir.join("plots"), &metrics)
+            let plots = Plots::from_metrics(run_dir.join("plots"), &metrics, x)
                 .with_context(|| format!("reading {}", metrics.display()))?;
             anyhow::ensure!(
                 !plots.is_empty(),

@@ -3,20 +3,83 @@
 //! the loss, and the thesis's Q diagnostics (mean max-Q over fixed states, Fig. 4.3; mean
 //! |Q − observed return|, Fig. 4.4).
 
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 use throng_shared::run::{EvalRecord, LearnerRecord, Record, read_metrics};
 
-type Series = Vec<(f64, f64)>;
+/// Episodes the exploring curves average over.
+const ROLLING_EPISODES: u64 = 100;
+
+/// What runs along the x axis of the learning curves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum XAxis {
+    /// Learner updates.
+    #[default]
+    Updates,
+    /// Env steps of all finished episodes.
+    EnvSteps,
+    /// Wall-clock minutes since the learner started.
+    Minutes,
+}
+
+impl XAxis {
+    fn label(self) -> &'static str {
+        match self {
+            XAxis::Updates => "learner updates",
+            XAxis::EnvSteps => "env steps",
+            XAxis::Minutes => "wall-clock minutes",
+        }
+    }
+}
+
+/// Where a value was recorded: at how many updates, env steps and minutes.
+#[derive(Debug, Clone, Copy, Default)]
+struct At {
+    updates: f64,
+    env_steps: f64,
+    minutes: f64,
+}
+
+impl At {
+    fn x(&self, axis: XAxis) -> f64 {
+        match axis {
+            XAxis::Updates => self.updates,
+            XAxis::EnvSteps => self.env_steps,
+            XAxis::Minutes => self.minutes,
+        }
+    }
+}
+
+type Series = Vec<(At, f64)>;
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Style {
+    /// A bold line.
+    Line,
+    /// Raw values behind their rolling mean: thin and pale, not in the legend.
+    Faint,
+    /// Rare points (greedy evaluations): a line with a marker at each, so one point shows.
+    Points,
+}
 
 /// The history the plots are drawn from.
 pub struct Plots {
     dir: PathBuf,
+    axis: XAxis,
+    /// Where the newest learner record was (evaluations are placed there).
+    last: At,
+    /// The newest learner records' (episodes, successes, return sum, person collisions),
+    /// covering at least [`ROLLING_EPISODES`] episodes.
+    window: VecDeque<(u64, f64, f64, f64)>,
+    success_raw: Series,
     success: Series,
     person_collisions: Series,
     eval_success: Series,
     eval_collisions: Series,
+    return_raw: Series,
     mean_return: Series,
     eval_return: Series,
     loss: Series,
@@ -26,14 +89,19 @@ pub struct Plots {
 }
 
 impl Plots {
-    /// Empty plots drawn into `dir`.
+    /// Empty plots drawn into `dir`, against learner updates.
     pub fn new(dir: PathBuf) -> Self {
         Self {
             dir,
+            axis: XAxis::Updates,
+            last: At::default(),
+            window: VecDeque::new(),
+            success_raw: Vec::new(),
             success: Vec::new(),
             person_collisions: Vec::new(),
             eval_success: Vec::new(),
             eval_collisions: Vec::new(),
+            return_raw: Vec::new(),
             mean_return: Vec::new(),
             eval_return: Vec::new(),
             loss: Vec::new(),
@@ -43,36 +111,71 @@ impl Plots {
         }
     }
 
+    /// Draws against `axis` from now on.
+    pub fn with_axis(mut self, axis: XAxis) -> Self {
+        self.axis = axis;
+        self
+    }
+
     /// Adds a learner record.
     pub fn add_learner(&mut self, record: &LearnerRecord) {
-        let x = record.updates as f64;
-        if record.episodes_in_period > 0 {
-            self.success.push((x, record.success_rate));
-            self.person_collisions
-                .push((x, record.person_collision_rate));
-            self.mean_return.push((x, record.mean_return));
+        let at = At {
+            updates: record.updates as f64,
+            env_steps: record.env_steps as f64,
+            minutes: record.wall.time_s / 60.0,
+        };
+        self.last = at;
+        let n = record.episodes_in_period;
+        if n > 0 {
+            self.success_raw.push((at, record.success_rate));
+            self.return_raw.push((at, record.mean_return));
+            self.window.push_back((
+                n,
+                record.success_rate * n as f64,
+                record.mean_return * n as f64,
+                record.person_collision_rate * n as f64,
+            ));
+            while self.window.len() > 1
+                && self.window.iter().skip(1).map(|w| w.0).sum::<u64>() >= ROLLING_EPISODES
+            {
+                self.window.pop_front();
+            }
+            let (episodes, successes, returns, collisions) = self
+                .window
+                .iter()
+                .fold((0, 0.0, 0.0, 0.0), |(e, s, r, c), w| {
+                    (e + w.0, s + w.1, r + w.2, c + w.3)
+                });
+            let episodes = episodes as f64;
+            self.success.push((at, successes / episodes));
+            self.mean_return.push((at, returns / episodes));
+            self.person_collisions.push((at, collisions / episodes));
         }
-        self.loss.push((x, record.loss));
-        self.mean_q.push((x, record.mean_q));
+        self.loss.push((at, record.loss));
+        self.mean_q.push((at, record.mean_q));
         if let Some(q) = record.fixed_max_q {
-            self.fixed_max_q.push((x, q));
+            self.fixed_max_q.push((at, q));
         }
     }
 
-    /// Adds a greedy evaluation.
+    /// Adds a greedy evaluation (placed at the newest learner record's env steps and minutes).
     pub fn add_eval(&mut self, record: &EvalRecord) {
-        let x = record.updates as f64;
-        self.eval_success.push((x, record.success_rate));
-        self.eval_collisions.push((x, record.person_collision_rate));
-        self.eval_return.push((x, record.mean_return));
+        let at = At {
+            updates: record.updates as f64,
+            ..self.last
+        };
+        self.eval_success.push((at, record.success_rate));
+        self.eval_collisions
+            .push((at, record.person_collision_rate));
+        self.eval_return.push((at, record.mean_return));
         if let Some(gap) = record.q_return_gap {
-            self.q_gap.push((x, gap));
+            self.q_gap.push((at, gap));
         }
     }
 
-    /// The plots of a finished (or running) run, from its `metrics.jsonl`.
-    pub fn from_metrics(dir: PathBuf, metrics: &Path) -> std::io::Result<Self> {
-        let mut plots = Self::new(dir);
+    /// The plots of a finished (or running) run, from its `metrics.jsonl`, against `axis`.
+    pub fn from_metrics(dir: PathBuf, metrics: &Path, axis: XAxis) -> std::io::Result<Self> {
+        let mut plots = Self::new(dir).with_axis(axis);
         let (records, skipped) = read_metrics(metrics)?;
         if skipped > 0 {
             tracing::warn!("{}: {skipped} line(s) not read", metrics.display());
@@ -114,38 +217,77 @@ impl Plots {
         let orange = RGBColor(255, 127, 14);
         let green = RGBColor(44, 160, 44);
         let red = RGBColor(214, 39, 40);
+        let rolling = format!("exploring, mean of {ROLLING_EPISODES} episodes");
+        let axis = self.axis;
         panel(
             &panels[0],
+            axis,
             "success and person collisions",
             &[
-                ("success (exploring)", &self.success, blue),
-                ("success (greedy eval)", &self.eval_success, green),
-                ("collisions (exploring)", &self.person_collisions, orange),
-                ("collisions (greedy eval)", &self.eval_collisions, red),
+                ("", &self.success_raw, blue, Style::Faint),
+                (
+                    &format!("success ({rolling})"),
+                    &self.success,
+                    blue,
+                    Style::Line,
+                ),
+                (
+                    "success (greedy eval)",
+                    &self.eval_success,
+                    green,
+                    Style::Points,
+                ),
+                (
+                    "collisions (exploring)",
+                    &self.person_collisions,
+                    orange,
+                    Style::Line,
+                ),
+                (
+                    "collisions (greedy eval)",
+                    &self.eval_collisions,
+                    red,
+                    Style::Points,
+                ),
             ],
             Some((0.0, 1.0)),
         )?;
         panel(
             &panels[1],
+            axis,
             "mean return",
             &[
-                ("exploring", &self.mean_return, blue),
-                ("greedy eval", &self.eval_return, green),
+                ("", &self.return_raw, blue, Style::Faint),
+                (&rolling, &self.mean_return, blue, Style::Line),
+                ("greedy eval", &self.eval_return, green, Style::Points),
             ],
             None,
         )?;
-        panel(&panels[2], "loss", &[("loss", &self.loss, red)], None)?;
+        panel(
+            &panels[2],
+            axis,
+            "loss",
+            &[("loss", &self.loss, red, Style::Line)],
+            None,
+        )?;
         panel(
             &panels[3],
+            axis,
             "Q diagnostics",
             &[
-                ("mean Q(s,a) sampled", &self.mean_q, blue),
+                ("mean Q(s,a) sampled", &self.mean_q, blue, Style::Line),
                 (
                     "mean max Q, fixed states (Fig. 4.3)",
                     &self.fixed_max_q,
                     green,
+                    Style::Line,
                 ),
-                ("|Q - return| greedy (Fig. 4.4)", &self.q_gap, orange),
+                (
+                    "|Q - return| greedy (Fig. 4.4)",
+                    &self.q_gap,
+                    orange,
+                    Style::Points,
+                ),
             ],
             None,
         )?;
@@ -153,22 +295,36 @@ impl Plots {
     }
 }
 
+/// The y range of `values` (all finite ones, faint series aside), with a margin above.
+fn y_range(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let lo = values.clone().fold(f64::INFINITY, f64::min);
+    let hi = values.fold(f64::NEG_INFINITY, f64::max);
+    if lo.is_finite() && hi > lo {
+        (lo, hi + 0.05 * (hi - lo))
+    } else if lo.is_finite() {
+        (lo - 0.5, lo + 0.5)
+    } else {
+        (0.0, 1.0)
+    }
+}
+
 fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
+    axis: XAxis,
     title: &str,
-    series: &[(&str, &Series, RGBColor)],
-    y_range: Option<(f64, f64)>,
+    series: &[(&str, &Series, RGBColor, Style)],
+    fixed_range: Option<(f64, f64)>,
 ) -> Result<(), String> {
-    let points = series.iter().flat_map(|(_, s, _)| s.iter());
-    let x_max = points.clone().map(|p| p.0).fold(1.0, f64::max);
-    let (y_min, y_max) = y_range.unwrap_or_else(|| {
-        let lo = points.clone().map(|p| p.1).fold(f64::INFINITY, f64::min);
-        let hi = points.map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
-        if lo.is_finite() && hi > lo {
-            (lo, hi + 0.05 * (hi - lo))
-        } else {
-            (lo.min(0.0), lo.max(0.0) + 1.0)
-        }
+    let all = series.iter().flat_map(|(_, s, _, _)| s.iter());
+    let x_max = all.clone().map(|(at, _)| at.x(axis)).fold(1e-9, f64::max);
+    let (y_min, y_max) = fixed_range.unwrap_or_else(|| {
+        y_range(
+            series
+                .iter()
+                .filter(|(_, _, _, style)| *style != Style::Faint)
+                .flat_map(|(_, s, _, _)| s.iter().map(|p| p.1))
+                .filter(|y| y.is_finite()),
+        )
     });
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
@@ -179,23 +335,39 @@ fn panel<DB: DrawingBackend>(
         .map_err(|e| format!("{e:?}"))?;
     chart
         .configure_mesh()
-        .x_desc("learner updates")
+        .x_desc(axis.label())
         .draw()
         .map_err(|e| format!("{e:?}"))?;
-    for &(label, points, color) in series {
-        if points.is_empty() {
-            continue;
+    for &(label, points, color, style) in series {
+        // Clipped to the chart: a spike (or a NaN) stays inside its panel.
+        let clipped = points
+            .iter()
+            .filter(|p| !p.1.is_nan())
+            .map(|(at, y)| (at.x(axis), y.clamp(y_min, y_max)));
+        match style {
+            Style::Faint => {
+                chart
+                    .draw_series(LineSeries::new(clipped, color.mix(0.25).stroke_width(1)))
+                    .map_err(|e| format!("{e:?}"))?;
+            }
+            Style::Line | Style::Points => {
+                if points.is_empty() {
+                    continue;
+                }
+                chart
+                    .draw_series(LineSeries::new(clipped.clone(), color.stroke_width(2)))
+                    .map_err(|e| format!("{e:?}"))?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
+                    });
+                if style == Style::Points {
+                    chart
+                        .draw_series(clipped.map(|p| Circle::new(p, 4, color.filled())))
+                        .map_err(|e| format!("{e:?}"))?;
+                }
+            }
         }
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().copied(),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| format!("{e:?}"))?
-            .label(label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
-            });
     }
     chart
         .configure_series_labels()
