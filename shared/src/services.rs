@@ -334,25 +334,54 @@ impl<P: ?Sized + Payload<H>, H: Debug + ZeroCopySend> PubSub<P, H> {
 /// iceoryx2's default number of samples a subscriber may hold borrowed.
 const BORROWED: usize = 2;
 
+impl PubSubQos {
+    /// Every sample kept until read, `buffer` per subscriber; no history.
+    const fn lossless(publishers: usize, subscribers: usize, buffer: usize) -> Self {
+        Self {
+            publishers,
+            subscribers,
+            buffer,
+            borrowed: BORROWED,
+            history: 0,
+            lossless: true,
+        }
+    }
+
+    /// Only the newest sample matters: a buffer of one, and that one kept for late subscribers.
+    const fn newest(publishers: usize, subscribers: usize) -> Self {
+        Self {
+            publishers,
+            subscribers,
+            buffer: 1,
+            borrowed: BORROWED,
+            history: 1,
+            lossless: false,
+        }
+    }
+}
+
+impl<P: ?Sized, H> PubSub<P, H> {
+    const fn new(name: &'static str, qos: fn(&ServicesConfig) -> PubSubQos) -> Self {
+        Self {
+            name,
+            qos,
+            _types: PhantomData,
+        }
+    }
+}
+
 /// `transitions/<actor>`: actor → replay server, lossless with back-pressure.
 ///
 /// One service per actor: an iceoryx2 subscriber takes samples from its publishers in a fixed
 /// order, so with one shared service and a replay server holding ingest back (the rate
 /// limiter), the first actor would get all the bandwidth and the others none. With one
 /// service each, the replay server reads them round-robin. Two publishers are allowed so that a
-/// restarted actor can open its service before its dead predecessor is cleaned up.
-pub const TRANSITIONS: PubSub<TransitionBatch> = PubSub {
-    name: "transitions",
-    qos: |s| PubSubQos {
-        publishers: 2,
-        subscribers: 2,
-        buffer: s.transitions_buffer,
-        borrowed: s.transitions_buffer,
-        history: 0,
-        lossless: true,
-    },
-    _types: PhantomData,
-};
+/// restarted actor can open its service before its dead predecessor is cleaned up; the replay
+/// server may hold its whole buffer borrowed.
+pub const TRANSITIONS: PubSub<TransitionBatch> = PubSub::new("transitions", |s| PubSubQos {
+    borrowed: s.transitions_buffer,
+    ..PubSubQos::lossless(2, 2, s.transitions_buffer)
+});
 
 /// Opens `transitions/<actor>`.
 pub fn open_transitions(
@@ -366,87 +395,30 @@ pub fn open_transitions(
 }
 
 /// `episodes`: actors → learner (and the supervisor), finished-episode statistics.
-pub const EPISODES: PubSub<EpisodeStats> = PubSub {
-    name: "episodes",
-    qos: |s| PubSubQos {
-        publishers: s.max_actors + 1,
-        subscribers: 4,
-        buffer: 4096,
-        borrowed: BORROWED,
-        history: 0,
-        lossless: true,
-    },
-    _types: PhantomData,
-};
+pub const EPISODES: PubSub<EpisodeStats> = PubSub::new("episodes", |s| {
+    PubSubQos::lossless(s.max_actors + 1, 4, 4096)
+});
 
-/// `weights`: learner → actors, history 1 so that a late or restarted actor gets the latest.
-/// Lossy: an actor only ever wants the newest weights.
-pub const WEIGHTS: PubSub<[f32], WeightsHeader> = PubSub {
-    name: "weights",
-    qos: |s| PubSubQos {
-        publishers: 1,
-        subscribers: s.max_actors + 4,
-        buffer: 1,
-        borrowed: BORROWED,
-        history: 1,
-        lossless: false,
-    },
-    _types: PhantomData,
-};
+/// `weights`: learner → actors; a late or restarted actor gets the latest, and an actor only
+/// ever wants the newest.
+pub const WEIGHTS: PubSub<[f32], WeightsHeader> =
+    PubSub::new("weights", |s| PubSubQos::newest(1, s.max_actors + 4));
 
 /// `priorities`: learner → replay server, new priorities for sampled keys (lossless).
-pub const PRIORITIES: PubSub<[PriorityUpdate]> = PubSub {
-    name: "priorities",
-    qos: |_| PubSubQos {
-        publishers: 1,
-        subscribers: 1,
-        buffer: 64,
-        borrowed: BORROWED,
-        history: 0,
-        lossless: true,
-    },
-    _types: PhantomData,
-};
-
-/// The QoS of a service where only the newest sample matters (status counters).
-fn newest_only(_: &ServicesConfig) -> PubSubQos {
-    PubSubQos {
-        publishers: 1,
-        subscribers: 8,
-        buffer: 1,
-        borrowed: BORROWED,
-        history: 1,
-        lossless: false,
-    }
-}
+pub const PRIORITIES: PubSub<[PriorityUpdate]> =
+    PubSub::new("priorities", |_| PubSubQos::lossless(1, 1, 64));
 
 /// `replay-stats`: replay server → anyone, its counters; only the newest matters.
-pub const REPLAY_STATS: PubSub<ReplayStats> = PubSub {
-    name: "replay-stats",
-    qos: newest_only,
-    _types: PhantomData,
-};
+pub const REPLAY_STATS: PubSub<ReplayStats> =
+    PubSub::new("replay-stats", |_| PubSubQos::newest(1, 8));
 
 /// `learner-status`: learner → anyone, its progress; only the newest matters.
-pub const LEARNER_STATUS: PubSub<LearnerStatus> = PubSub {
-    name: "learner-status",
-    qos: newest_only,
-    _types: PhantomData,
-};
+pub const LEARNER_STATUS: PubSub<LearnerStatus> =
+    PubSub::new("learner-status", |_| PubSubQos::newest(1, 8));
 
 /// `evaluations`: evaluator → learner, greedy evaluation results (lossless, rare).
-pub const EVALUATIONS: PubSub<EvaluationResult> = PubSub {
-    name: "evaluations",
-    qos: |_| PubSubQos {
-        publishers: 1,
-        subscribers: 4,
-        buffer: 64,
-        borrowed: BORROWED,
-        history: 0,
-        lossless: true,
-    },
-    _types: PhantomData,
-};
+pub const EVALUATIONS: PubSub<EvaluationResult> =
+    PubSub::new("evaluations", |_| PubSubQos::lossless(1, 4, 64));
 
 /// The `sample` service's port factory.
 pub type SamplePort = request_response::PortFactory<
