@@ -10,7 +10,7 @@
 //! The simulator: a [`Scenario`] (static geometry in a parry2d BVH, where the robot starts and
 //! where people walk) holds a [`Crowd`] of pedestrians moving by the Helbing–Molnár social
 //! force or by ORCA, a holonomic [`Robot`] and its [`Laser`]; an [`Env`] steps them together and turns
-//! the result into an observation and a [`reward`]. [`NStepBuffer`] assembles n-step
+//! the result into an observation and a [`reward()`]. [`NStepBuffer`] assembles n-step
 //! transitions. [`Policy`] is what drives the robot in evaluation (the Social Force baseline,
 //! random, or a learned network); [`Actor`] is the training-time loop that explores, sends
 //! transitions and pulls weights.

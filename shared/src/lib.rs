@@ -2,14 +2,16 @@
 //!
 //! - [`wire`]: the `#[repr(C)]` types that travel through shared memory — [`Transition`]
 //!   batches, the [`WeightsHeader`], [`EpisodeStats`], sample requests and responses.
-//! - [`services`]: each iceoryx2 service declared once (name, payload, settings) inside a
-//!   run's [`RunNamespace`].
-//! - [`config`]: the run [`Config`], its embedded defaults and its validation.
+//! - [`services`]: each iceoryx2 service declared once (name, payload, QoS) and opened by one
+//!   generic opener, inside a run's [`RunNamespace`].
+//! - [`config`]: the run [`Config`], one file per part of the system with each section's
+//!   checks, its embedded defaults, and the `--config`/`--set`/`--seed` options of every binary.
 //! - [`network`]: the burn networks the learner trains and the actors run.
 //! - [`weights`]: a network's parameters as a flat `[f32]` with layout id and checksum.
 //! - [`seed`]: seed derivation from the run seed and the [`Rng`] every process uses.
 //! - [`checksum`]: the checksum of weights, checkpoints and snapshots.
-//! - [`run`]: the files a run leaves, and crash-safe writes.
+//! - [`run`]: the files a run leaves (roles, reports, metrics records, checkpoint layout),
+//!   and crash-safe writes.
 //! - [`plot`]: the font every picture uses; [`logging`]: the log set-up of every binary.
 #![deny(missing_docs)]
 

@@ -1,6 +1,6 @@
 //! Seeds and the random number generator every process uses.
 //!
-//! One run seed splits into independent streams by [`derive`]: a stream is named by a
+//! One run seed splits into independent streams by [`derive()`]: a stream is named by a
 //! [`Stream`] tag and a few numbers (actor id, env id, episode number, …), so an episode is a
 //! pure function of (seed, actor, env, episode, policy) and no process shares a stream with
 //! another. [`Rng`] is xoshiro256++ seeded through SplitMix64; its whole state is four `u64`s,

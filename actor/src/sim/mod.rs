@@ -1,7 +1,7 @@
 //! The crowd simulator, usable on its own: a [`Scenario`] (static geometry in a parry2d BVH,
 //! where the robot starts and where people walk) holds a [`Crowd`] of pedestrians moving by
 //! social forces or by ORCA, a holonomic [`Robot`] and its [`Laser`]; an [`Env`] steps them
-//! together and turns the result into an observation and a [`reward`].
+//! together and turns the result into an observation and a [`reward()`].
 
 pub mod crowd;
 pub mod env;

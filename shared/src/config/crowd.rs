@@ -66,9 +66,9 @@ impl PedestrianConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CrowdModel {
-    /// Helbing–Molnár social forces ([pedestrians]).
+    /// Helbing–Molnár social forces (`[pedestrians]`).
     SocialForce,
-    /// Optimal reciprocal collision avoidance ([crowd.orca]).
+    /// Optimal reciprocal collision avoidance (`[crowd.orca]`).
     Orca,
 }
 
