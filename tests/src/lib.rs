@@ -6,8 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
-use throng_shared::run::{ActorReport, Report, Role, RunDir};
+use throng_shared::run::{ActorReport, Record, Report, Role, RunDir, read_metrics};
 
 /// The directory holding the workspace's binaries for this test build (`target/<profile>`).
 pub fn bin_dir() -> PathBuf {
@@ -112,14 +111,22 @@ impl TestRun {
             .sum()
     }
 
-    /// The records of `metrics.jsonl`.
-    pub fn metrics(&self) -> Vec<Value> {
-        let path = self.run_dir().join("metrics.jsonl");
-        std::fs::read_to_string(path)
-            .unwrap_or_default()
-            .lines()
-            .filter_map(|l| serde_json::from_str(l).ok())
-            .collect()
+    /// The records of `metrics.jsonl` (none before the learner writes it; a line cut short
+    /// is skipped).
+    pub fn metrics(&self) -> Vec<Record> {
+        read_metrics(&self.run_dir().join("metrics.jsonl")).map_or_else(|_| Vec::new(), |(r, _)| r)
+    }
+
+    /// The learner's update count in its newest record (0 before the first).
+    pub fn learner_updates(&self) -> u64 {
+        self.metrics()
+            .iter()
+            .filter_map(|r| match r {
+                Record::Learner(l) => Some(l.updates),
+                _ => None,
+            })
+            .max()
+            .unwrap_or(0)
     }
 
     /// Files in /dev/shm with the run's iceoryx2 prefix.

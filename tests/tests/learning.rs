@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use serde_json::Value;
+use throng_shared::run::EvalSummary;
 use throng_tests::{SMALL, TestRun, bin_dir};
 
 /// SMALL on an empty, short hallway, with a fast learning rate and a short exploration decay;
@@ -35,7 +35,7 @@ updates_per_round = 50
 "#;
 
 /// Greedy evaluation of `policy` on 50 seeded episodes of the run's scenario.
-fn evaluate(run: &TestRun, policy: &str) -> Value {
+fn evaluate(run: &TestRun, policy: &str) -> EvalSummary {
     let output = std::process::Command::new(bin_dir().join("actor"))
         .args(["eval", "--policy", policy, "--episodes", "50", "--json"])
         .args(["--config", run.config.to_str().expect("utf-8 path")])
@@ -80,7 +80,7 @@ fn learned_and_random_success(algorithm: &str, rounds: u32, seed: u64) -> (f64, 
     let run_dir = run.run_dir();
     let learned = evaluate(&run, run_dir.to_str().expect("utf-8 path"));
     let random = evaluate(&run, "random");
-    let rate = |v: &Value| v["success_rate"].as_f64().expect("a success rate");
+    let rate = |v: &EvalSummary| v.success_rate;
     eprintln!(
         "{algorithm} seed {seed}: greedy success {:.2}, random {:.2}",
         rate(&learned),
@@ -133,16 +133,10 @@ fn a_lockstep_run_trains_and_acts_on_the_ndarray_backend() {
     );
     let status = sup.wait(Duration::from_secs(600));
     assert!(status.success(), "training failed:\n{}", sup.log_text());
-    let updates = run
-        .metrics()
-        .iter()
-        .filter(|r| r["kind"] == "learner")
-        .filter_map(|r| r["updates"].as_u64())
-        .max();
-    assert_eq!(updates, Some(24), "3 rounds of 8 updates");
+    assert_eq!(run.learner_updates(), 24, "3 rounds of 8 updates");
     let actor_log = std::fs::read_to_string(run.run_dir().join("logs").join("actor-0.log"))
         .expect("the actor's log");
     assert!(actor_log.contains("backend=Ndarray"), "{actor_log}");
     let learned = evaluate(&run, run.run_dir().to_str().expect("utf-8 path"));
-    assert_eq!(learned["episodes"].as_u64(), Some(50), "{learned}");
+    assert_eq!(learned.episodes, 50, "{learned:?}");
 }

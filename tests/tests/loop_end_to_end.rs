@@ -21,11 +21,7 @@ fn transitions_flow_without_loss_the_learner_updates_and_weights_reach_the_actor
         .collect();
 
     // Run until the learner has made a good number of updates (it reports every second).
-    let learned = wait_until(Duration::from_secs(240), || {
-        run.metrics()
-            .iter()
-            .any(|r| r["kind"] == "learner" && r["updates"].as_u64().unwrap_or(0) >= 60)
-    });
+    let learned = wait_until(Duration::from_secs(240), || run.learner_updates() >= 60);
     assert!(
         learned,
         "the learner made too few updates; its log:\n{}",

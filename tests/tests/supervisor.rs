@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role};
+use throng_shared::run::{ActorReport, LearnerReport, Record, ReplayReport, Role, WallClock};
 use throng_tests::{Proc, SMALL, TestRun, wait_until};
 
 /// SMALL, with frequent checkpoints and snapshots so crashes lose little.
@@ -32,12 +32,7 @@ fn pids(run: &TestRun) -> Value {
 }
 
 fn updates(run: &TestRun) -> u64 {
-    run.metrics()
-        .iter()
-        .filter(|r| r["kind"] == "learner")
-        .filter_map(|r| r["updates"].as_u64())
-        .max()
-        .unwrap_or(0)
+    run.learner_updates()
 }
 
 fn kill9(pid: u64) {
@@ -248,15 +243,15 @@ fn ctrl_c_stops_everything_cleanly_with_a_checkpoint_and_a_snapshot() {
     );
 }
 
-/// metrics.jsonl without its wall-clock fields.
-fn deterministic_metrics(run: &TestRun) -> Vec<Value> {
+/// metrics.jsonl without its wall-clock figures, a line per record.
+fn deterministic_metrics(run: &TestRun) -> Vec<String> {
     run.metrics()
         .into_iter()
         .map(|mut r| {
-            if let Some(o) = r.as_object_mut() {
-                o.remove("wall");
+            if let Record::Learner(l) = &mut r {
+                l.wall = WallClock::default();
             }
-            r
+            serde_json::to_string(&r).expect("a record serializes")
         })
         .collect()
 }
@@ -271,7 +266,7 @@ fn final_manifest(run_dir: &Path) -> String {
     std::fs::read_to_string(dirs.last().expect("a checkpoint").join("MANIFEST")).unwrap()
 }
 
-fn lockstep_run(name: &str, seed: u64) -> (Vec<Value>, String) {
+fn lockstep_run(name: &str, seed: u64) -> (Vec<String>, String) {
     let toml = format!(
         "{}\n[lockstep]\nsteps_per_round = 200\nupdates_per_round = 8\nrounds = 3\n",
         SMALL.replace("min_size = 200", "min_size = 150")
@@ -292,16 +287,10 @@ fn lockstep_runs_with_one_seed_are_byte_identical_and_another_seed_differs() {
     let (metrics_b, manifest_b) = lockstep_run("lock", 7);
     let (metrics_c, manifest_c) = lockstep_run("lock", 8);
     assert!(
-        metrics_a
-            .iter()
-            .any(|r| r["kind"] == "learner" && r["updates"].as_u64() > Some(0))
+        metrics_a.iter().any(|r| r.contains(r#""kind":"learner""#)),
+        "no learner record"
     );
-    let text = |m: &Vec<Value>| {
-        m.iter()
-            .map(|r| r.to_string())
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
+    let text = |m: &Vec<String>| m.join("\n");
     assert_eq!(
         text(&metrics_a),
         text(&metrics_b),
@@ -329,7 +318,7 @@ fn the_readme_lockstep_command_keeps_completing_rounds() {
     let rounds = |run: &TestRun| {
         run.metrics()
             .iter()
-            .filter(|r| r["kind"] == "learner")
+            .filter(|r| matches!(r, Record::Learner(_)))
             .count()
     };
     assert!(
