@@ -370,7 +370,8 @@ impl<P: ?Sized, H> PubSub<P, H> {
     }
 }
 
-/// `transitions/<actor>`: actor → replay server, lossless with back-pressure.
+/// `transitions/<actor>`: actor → replay server, lossless with back-pressure; one service per
+/// actor, opened with [`open_transitions`].
 ///
 /// One service per actor: an iceoryx2 subscriber takes samples from its publishers in a fixed
 /// order, so with one shared service and a replay server holding ingest back (the rate
