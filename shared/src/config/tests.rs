@@ -175,3 +175,42 @@ fn a_missing_file_is_named() {
         "{err}"
     );
 }
+
+#[test]
+fn config_args_lay_the_seed_over_the_file_and_the_overrides() {
+    let args = ConfigArgs {
+        files: ConfigFiles {
+            config: None,
+            overrides: vec!["run.seed=5".into(), "scenario.pedestrians=3".into()],
+        },
+        seed: Some(9),
+    };
+    let config = args.load().unwrap();
+    assert_eq!((config.run.seed, config.scenario.pedestrians), (9, 3));
+    let bad = ConfigFiles {
+        config: None,
+        overrides: vec!["laser.fov_deg=0".into()],
+    };
+    let err = bad.load().unwrap_err().to_string();
+    assert!(
+        err.contains("--set laser.fov_deg=0") && err.contains("`laser.fov_deg`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_checker_names_keys_by_their_sections() {
+    let mut c = Checker::default();
+    c.section("a", |c| {
+        c.section("b", |c| c.positive("x", 1.0));
+        c.positive("y", -1.0);
+    });
+    c.positive("z", -1.0);
+    assert_eq!(
+        c.finish(),
+        Err((
+            "a.y".to_string(),
+            "must be a positive number (got -1)".to_string()
+        ))
+    );
+}
