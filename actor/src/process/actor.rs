@@ -492,9 +492,7 @@ impl Actor {
                     self.poll_weights(&weights_sub)?;
                 }
                 self.vector_step(&mut sender, &episodes)?;
-                if sender.held() > 0 {
-                    sender.drain()?;
-                }
+                sender.drain()?;
                 vector_steps += 1;
             }
             if last_log.elapsed() >= Duration::from_secs(5) {

@@ -125,7 +125,8 @@ impl TransitionSender {
         self.service.dynamic_config().number_of_subscribers() > 0
     }
 
-    /// Sends queued batches, oldest first, while a replay server is subscribed.
+    /// Sends queued batches, oldest first, while a replay server is subscribed (nothing to do,
+    /// and nothing checked, when none are queued).
     pub fn drain(&mut self) -> Result<()> {
         while let Some(batch) = self.retry.front() {
             if !self.listening() {
