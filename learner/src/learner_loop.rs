@@ -428,7 +428,7 @@ impl Learner {
             return;
         };
         if result.pedestrians as usize != current.pedestrians
-            || f64::from(result.success_rate) < current.success
+            || !current.passed_by(result.successes, result.episodes)
         {
             return;
         }

@@ -383,6 +383,9 @@ pub struct EvaluationResult {
     pub episodes: u32,
     /// Pedestrians per episode.
     pub pedestrians: u32,
+    /// Episodes that reached the waypoint (the exact count: thresholds are judged on it, since
+    /// 45 of 50 as an f32 share is 0.89999998, short of a 0.9 threshold).
+    pub successes: u32,
     /// Share that reached the waypoint.
     pub success_rate: f32,
     /// Share that hit a person (both kinds).
@@ -446,7 +449,7 @@ mod tests {
         assert_eq!(size_of::<ReplayStats>(), 8 * (14 + REJECT_REASONS));
         assert_eq!(size_of::<ReplayStats>(), 168);
         assert_eq!(size_of::<LearnerStatus>(), 24);
-        assert_eq!(size_of::<EvaluationResult>(), 56);
+        assert_eq!(size_of::<EvaluationResult>(), 64);
     }
 
     #[test]

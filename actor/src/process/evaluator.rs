@@ -19,7 +19,7 @@ use throng_shared::network::device;
 use throng_shared::run::Role;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::weights;
-use throng_shared::wire::{EvaluationResult, WeightsHeader};
+use throng_shared::wire::{EvaluationResult, Outcome, WeightsHeader};
 
 /// Runs one greedy episode, returning its result and, for a Q-network, the summed
 /// |Q(s_t, a_t) − G_t| and the number of steps it was summed over.
@@ -86,6 +86,10 @@ pub fn evaluate_weights(
         weights_version: header.version,
         episodes: results.len() as u32,
         pedestrians: pedestrians as u32,
+        successes: results
+            .iter()
+            .filter(|r| r.outcome == Outcome::Success)
+            .count() as u32,
         success_rate: summary.success_rate as f32,
         person_collision_rate: summary.person_collision_rate as f32,
         wall_collision_rate: summary.wall_collision_rate as f32,

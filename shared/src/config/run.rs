@@ -116,6 +116,14 @@ pub struct CurriculumStage {
     pub success: f64,
 }
 
+impl CurriculumStage {
+    /// Whether `successes` of `episodes` reach the stage's threshold, judged on the exact share
+    /// (45 of 50 reaches 0.9).
+    pub fn passed_by(&self, successes: u32, episodes: u32) -> bool {
+        episodes > 0 && f64::from(successes) / f64::from(episodes) >= self.success
+    }
+}
+
 impl CurriculumConfig {
     /// Checks `[curriculum]`.
     pub fn check(&self, c: &mut Checker) {

@@ -214,3 +214,30 @@ fn the_checker_names_keys_by_their_sections() {
         ))
     );
 }
+
+#[test]
+fn a_stage_is_passed_by_exactly_its_share() {
+    // 45 of 50 is 0.9 exactly; as an f32 share (0.89999998) it fell short of 0.9 and held two
+    // runs in the first stage.
+    let stage = CurriculumStage {
+        pedestrians: 0,
+        success: 0.9,
+    };
+    assert!(stage.passed_by(45, 50));
+    assert!(!stage.passed_by(44, 50));
+    assert!(
+        CurriculumStage {
+            success: 0.7,
+            ..stage.clone()
+        }
+        .passed_by(35, 50)
+    );
+    assert!(!stage.passed_by(0, 0));
+    assert!(
+        !CurriculumStage {
+            success: 1.1,
+            ..stage
+        }
+        .passed_by(50, 50)
+    );
+}
