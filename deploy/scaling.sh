@@ -6,6 +6,13 @@
 #
 # Writes DIR/scaling.csv and DIR/scaling.png (default DIR: runs/scaling-<time>); every run's
 # own directory is kept under runs/ as well.
+#
+# Remote actors (deploy/REMOTE.md): every run also gets M actors on another host, joined through
+# the bridge; by default a second iceoryx2 domain of this machine plays that host:
+#
+#   deploy/scaling.sh --actors 1,2 --duration 60 --remote-actors 2
+#   deploy/scaling.sh --actors 1,2 --remote-actors 8 --listen tcp/0.0.0.0:7447 \
+#     --connect tcp/10.0.0.1:7447 --remote-command "ssh host2 /opt/throng/target/release/supervisor"
 set -euo pipefail
 
 tool=scaling.sh

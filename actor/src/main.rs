@@ -115,6 +115,10 @@ enum Command {
         /// Tells restarts apart (default: from the clock and pid).
         #[arg(long)]
         incarnation: Option<u64>,
+        /// The iceoryx2 domain of this host, for an actor on a host of actors only (`supervisor
+        /// actors --domain`); default: the learner host's.
+        #[arg(long)]
+        domain: Option<String>,
     },
     /// Evaluate a policy on seeded episodes and print one table.
     Eval {
@@ -257,6 +261,7 @@ fn run(cli: Cli) -> Result<()> {
             actor_id,
             actors,
             incarnation,
+            domain,
         } => {
             let config = config.load()?;
             let identity = ActorIdentity {
@@ -266,7 +271,7 @@ fn run(cli: Cli) -> Result<()> {
             };
             check_identity(&config, &identity)?;
             let _span = tracing::info_span!("actor", id = actor_id).entered();
-            let ns = RunNamespace::new(&run_id)?;
+            let ns = RunNamespace::in_domain(&run_id, domain.as_deref())?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
             let result = Actor::new(&config, identity, run_dir).run(&ns);
             throng_shared::services::remove_run_files_if_last(&ns);

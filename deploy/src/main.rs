@@ -5,8 +5,11 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use throng_deploy::{results, scaling, supervisor};
+use throng_deploy::link::{self, Endpoint};
+use throng_deploy::supervisor::Host;
+use throng_deploy::{link_bench, results, scaling, supervisor};
 use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
+use throng_shared::services::RunNamespace;
 
 #[derive(Parser)]
 #[command(
@@ -40,6 +43,68 @@ enum Command {
         /// Where the actor, learner and replay-server binaries are (default: beside this one).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
+        /// Actors on other hosts (each host runs `supervisor actors`); they are numbered after
+        /// this host's, from --actors on. Needs --listen.
+        #[arg(long, default_value_t = 0)]
+        remote_actors: u32,
+        /// The Zenoh endpoint at which the hosts of remote actors connect, e.g. tcp/0.0.0.0:7447.
+        #[arg(long)]
+        listen: Option<String>,
+    },
+    /// On a host that runs only actors: join run --run-id on the learner's host (started with
+    /// `supervisor run --remote-actors N --listen ENDPOINT`) through the Zenoh bridge, run
+    /// actors --first-actor.. here, restart them when they crash, and stop on Ctrl-C, at the
+    /// duration, or when the learner's host has been silent for 30 s. Give it the same
+    /// configuration and seed as the learner's host.
+    Actors {
+        /// The run's id on the learner's host.
+        #[arg(long)]
+        run_id: String,
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// The learner host's Zenoh endpoint (its --listen), e.g. tcp/10.0.0.1:7447.
+        #[arg(long)]
+        connect: String,
+        /// Actor processes on this host.
+        #[arg(long, default_value_t = 1)]
+        actors: u32,
+        /// The id of this host's first actor: the learner's host has 0..its --actors, and no two
+        /// hosts may share an id.
+        #[arg(long)]
+        first_actor: u32,
+        /// The run's actors on every host (the exploration ladder spans them all; default:
+        /// --first-actor + --actors).
+        #[arg(long)]
+        all_actors: Option<u32>,
+        /// This host's iceoryx2 domain: its own shared-memory files and records, so that two
+        /// hosts' worth of processes can share one machine (as the tests do).
+        #[arg(long, default_value = "actors")]
+        domain: String,
+        /// Stop after this many seconds (default: run until Ctrl-C or the learner host ends).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Where the actor binary is (default: beside this one).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+    },
+    /// The bridge process a supervisor starts for a run with remote actors (not run by hand).
+    #[command(hide = true)]
+    Link {
+        #[arg(long)]
+        run_id: String,
+        #[command(flatten)]
+        config: ConfigArgs,
+        #[arg(long, conflicts_with = "connect", required_unless_present = "connect")]
+        listen: Option<String>,
+        #[arg(long)]
+        connect: Option<String>,
+        /// The remote actors' ids: --first-actor..--first-actor + --actors.
+        #[arg(long)]
+        first_actor: u32,
+        #[arg(long)]
+        actors: u32,
+        #[arg(long)]
+        domain: Option<String>,
     },
     /// Run the scaling experiment: one timed run per actor count, then a CSV and a PNG.
     Scaling {
@@ -57,6 +122,21 @@ enum Command {
         /// Where the actor, learner and replay-server binaries are (default: beside this one).
         #[arg(long)]
         bin_dir: Option<PathBuf>,
+        /// Actors on another host added to every run (numbered after this host's), joined
+        /// through the bridge at --listen.
+        #[arg(long, default_value_t = 0)]
+        remote_actors: u32,
+        /// The Zenoh endpoint the bridge listens at.
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        listen: String,
+        /// The endpoint the actor host connects to (default: --listen).
+        #[arg(long)]
+        connect: Option<String>,
+        /// How to run `supervisor` on the actor host, e.g. "ssh host2
+        /// /opt/throng/target/release/supervisor" (default: this machine's, in an iceoryx2
+        /// domain of its own, as a second host would be).
+        #[arg(long)]
+        remote_command: Option<String>,
     },
     /// Reproduce RESULTS.md's table: train each algorithm on each seed (runs
     /// results-<algo>-s<seed>, skipped when already trained), evaluate them and the Social
@@ -93,6 +173,22 @@ enum Command {
         #[arg(long)]
         bin_dir: Option<PathBuf>,
     },
+    /// Measure the bridge between hosts on this machine: transitions/s and weight delivery
+    /// through two bridge processes over 127.0.0.1, against local shared memory, alternating.
+    BenchLink {
+        /// Seconds per path and figure.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// Rounds (each measures both paths).
+        #[arg(long, default_value_t = 2)]
+        rounds: u32,
+        /// Parameters per weights publication (default: the default DQN's 365,490).
+        #[arg(long, default_value_t = 365_490)]
+        values: usize,
+        /// Print the figures as JSON (one object per round).
+        #[arg(long)]
+        json: bool,
+    },
     /// Plot a scaling experiment's CSV again.
     ScalingPlot {
         /// The CSV.
@@ -122,27 +218,79 @@ fn run(cli: Cli) -> Result<i32> {
             run_id,
             lockstep,
             bin_dir,
+            remote_actors,
+            listen,
         } => {
             let mut config = config.load()?;
             if lockstep {
                 config.lockstep.enabled = true;
             }
             config.validate()?;
-            if actors == 0 || actors as usize > config.services.max_actors {
-                anyhow::bail!(
-                    "--actors must be in 1..={} (services.max_actors)",
-                    config.services.max_actors
-                );
+            if actors == 0 {
+                anyhow::bail!("--actors must be at least 1");
             }
             let launch = supervisor::Launch {
                 run_id: run_id.unwrap_or_else(|| supervisor::default_run_id(&config)),
                 config,
                 actors,
+                host: Host::Main {
+                    remote_actors,
+                    listen,
+                },
                 duration: duration.map(Duration::from_secs_f64),
                 bin_dir: resolve_bin_dir(bin_dir)?,
             };
             let outcome = supervisor::run(&launch)?;
             Ok(if outcome.clean { 0 } else { 1 })
+        }
+        Command::Actors {
+            run_id,
+            config,
+            connect,
+            actors,
+            first_actor,
+            all_actors,
+            domain,
+            duration,
+            bin_dir,
+        } => {
+            let config = config.load()?;
+            let launch = supervisor::Launch {
+                run_id,
+                config,
+                actors,
+                host: Host::Actors {
+                    first: first_actor,
+                    all: all_actors.unwrap_or(first_actor + actors),
+                    connect,
+                    domain,
+                },
+                duration: duration.map(Duration::from_secs_f64),
+                bin_dir: resolve_bin_dir(bin_dir)?,
+            };
+            let outcome = supervisor::run(&launch)?;
+            Ok(if outcome.clean { 0 } else { 1 })
+        }
+        Command::Link {
+            run_id,
+            config,
+            listen,
+            connect,
+            first_actor,
+            actors,
+            domain,
+        } => {
+            let config = config.load()?;
+            let endpoint = match (listen, connect) {
+                (Some(e), _) => Endpoint::Listen(e),
+                (None, Some(e)) => Endpoint::Connect(e),
+                (None, None) => anyhow::bail!("--listen or --connect is needed"),
+            };
+            let ns = RunNamespace::in_domain(&run_id, domain.as_deref())?;
+            let result = link::run(&ns, &config, &endpoint, first_actor..first_actor + actors);
+            throng_shared::services::remove_run_files_if_last(&ns);
+            result?;
+            Ok(0)
         }
         Command::Scaling {
             actors,
@@ -150,6 +298,10 @@ fn run(cli: Cli) -> Result<i32> {
             config,
             out,
             bin_dir,
+            remote_actors,
+            listen,
+            connect,
+            remote_command,
         } => {
             let config = config.load()?;
             if actors.is_empty() || actors.contains(&0) {
@@ -160,10 +312,20 @@ fn run(cli: Cli) -> Result<i32> {
             }
             let prefix = format!("scaling-{}", supervisor::default_run_id(&config));
             let out = out.unwrap_or_else(|| config.run.runs_dir.join(&prefix));
+            let remote = (remote_actors > 0).then(|| scaling::RemoteActors {
+                connect: connect.unwrap_or_else(|| listen.clone()),
+                command: remote_command
+                    .map(|c| c.split_whitespace().map(str::to_string).collect())
+                    .unwrap_or_default(),
+            });
             let base = supervisor::Launch {
                 run_id: prefix.clone(),
                 config,
                 actors: 1,
+                host: Host::Main {
+                    remote_actors,
+                    listen: (remote_actors > 0).then_some(listen),
+                },
                 duration: None,
                 bin_dir: resolve_bin_dir(bin_dir)?,
             };
@@ -173,6 +335,7 @@ fn run(cli: Cli) -> Result<i32> {
                 Duration::from_secs_f64(duration),
                 &prefix,
                 &out,
+                remote.as_ref(),
             )?;
             println!("wrote {0}/scaling.csv and {0}/scaling.png", out.display());
             Ok(0)
@@ -198,6 +361,7 @@ fn run(cli: Cli) -> Result<i32> {
                     run_id: String::new(),
                     config,
                     actors,
+                    host: Host::LOCAL,
                     duration: None,
                     bin_dir: resolve_bin_dir(bin_dir)?,
                 },
@@ -210,6 +374,19 @@ fn run(cli: Cli) -> Result<i32> {
                 figures_dir: figures,
             };
             results::run(&plan)?;
+            Ok(0)
+        }
+        Command::BenchLink {
+            seconds,
+            rounds,
+            values,
+            json,
+        } => {
+            let config = throng_shared::config::Config::load(None, &[])?;
+            let figures = link_bench::run(&config, seconds, rounds, values)?;
+            if json {
+                println!("{}", serde_json::to_string(&figures)?);
+            }
             Ok(0)
         }
         Command::ScalingPlot { csv, png } => {

@@ -1,7 +1,10 @@
 //! The scaling experiment: one timed run per actor count, then a CSV and a plot of env
 //! steps/s, transitions ingested/s and learner updates/s against the number of actors.
+//! With [`RemoteActors`], every run also has actors on another host (or, by default, in a second
+//! iceoryx2 domain of this machine) joined through the bridge; the CSV's `actors` counts both.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
@@ -12,6 +15,19 @@ use crate::supervisor::{self, Launch};
 /// CSV header of [`Row`]s, plus the machine's core count.
 const HEADER: &str = "actors,env_steps_per_s,ingested_per_s,updates_per_s,cores";
 
+/// The actors each run of the experiment adds on another host (`base.host` says how many and
+/// where the bridge listens).
+#[derive(Debug, Clone)]
+pub struct RemoteActors {
+    /// The endpoint the actor host connects to (the learner host's address).
+    pub connect: String,
+    /// The command that runs `supervisor` on the actor host, such as `ssh host2
+    /// /opt/throng/target/release/supervisor`; empty: this machine's supervisor, in a domain and
+    /// a runs directory of its own. The experiment's configuration is passed as `--config`, a
+    /// file in the output directory, which the actor host must see at the same path.
+    pub command: Vec<String>,
+}
+
 /// Runs `base` for `duration` once per entry of `actor_counts` (run ids `<prefix>-a<N>`) and
 /// writes `<out>/scaling.csv` and `<out>/scaling.png`. Rates are totals over the run's
 /// duration, start-up included, as a user would see them.
@@ -21,8 +37,12 @@ pub fn experiment(
     duration: Duration,
     prefix: &str,
     out: &Path,
+    remote: Option<&RemoteActors>,
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let config_file = out.join("config.toml");
+    throng_shared::run::write_atomic(&config_file, base.config.to_toml().as_bytes())
+        .with_context(|| format!("writing {}", config_file.display()))?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let csv = out.join("scaling.csv");
     let mut text = format!("{HEADER}\n");
@@ -33,8 +53,22 @@ pub fn experiment(
             duration: Some(duration),
             ..base.clone()
         };
-        eprintln!("scaling: {actors} actor(s) for {} s", duration.as_secs());
-        let outcome = supervisor::run(&launch)?;
+        let remote_count = launch.all_actors() - actors;
+        eprintln!(
+            "scaling: {actors} actor(s) here and {remote_count} remote for {} s",
+            duration.as_secs()
+        );
+        let actor_host = remote
+            .map(|r| start_actor_host(&launch, r, &config_file, duration))
+            .transpose()?;
+        let outcome = supervisor::run(&launch);
+        if let Some(mut host) = actor_host {
+            let status = host.wait().context("waiting for the actor host")?;
+            if !status.success() {
+                bail!("the actor host of the run with {actors} actor(s) failed: {status}");
+            }
+        }
+        let outcome = outcome?;
         if crate::signals::received() > 0 {
             bail!(
                 "interrupted; {} holds the rows measured so far",
@@ -46,8 +80,8 @@ pub fn experiment(
         }
         let row = measure(&launch, duration)?;
         eprintln!(
-            "scaling: {actors} actor(s): {:.0} env steps/s, {:.0} ingested/s, {:.1} updates/s",
-            row.env_steps_per_s, row.ingested_per_s, row.updates_per_s
+            "scaling: {} actor(s) in all: {:.0} env steps/s, {:.0} ingested/s, {:.1} updates/s",
+            row.actors, row.env_steps_per_s, row.ingested_per_s, row.updates_per_s
         );
         text.push_str(&format!(
             "{},{:.1},{:.1},{:.2},{cores}\n",
@@ -60,7 +94,56 @@ pub fn experiment(
     plot(&csv, &out.join("scaling.png"))
 }
 
-/// The rates of a finished run, from its processes' reports.
+/// Starts the actor host of `launch`'s remote actors for `duration`.
+fn start_actor_host(
+    launch: &Launch,
+    remote: &RemoteActors,
+    config_file: &Path,
+    duration: Duration,
+) -> Result<std::process::Child> {
+    let (program, mut args): (PathBuf, Vec<String>) = match remote.command.split_first() {
+        Some((program, args)) => (program.into(), args.to_vec()),
+        None => (launch.bin_dir.join("supervisor"), Vec::new()),
+    };
+    let first = launch.actors;
+    args.extend(
+        [
+            "actors",
+            "--run-id",
+            &launch.run_id,
+            "--connect",
+            &remote.connect,
+            "--actors",
+            &(launch.all_actors() - first).to_string(),
+            "--first-actor",
+            &first.to_string(),
+            "--all-actors",
+            &launch.all_actors().to_string(),
+            "--duration",
+            &duration.as_secs_f64().to_string(),
+            "--config",
+            &config_file.display().to_string(),
+        ]
+        .map(str::to_string),
+    );
+    if remote.command.is_empty() {
+        let runs = launch
+            .config
+            .run
+            .runs_dir
+            .join(format!("{}.actors", launch.run_id));
+        args.extend(["--set".into(), format!("run.runs_dir={}", runs.display())]);
+    }
+    Command::new(&program)
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .with_context(|| format!("starting the actor host: {}", program.display()))
+}
+
+/// The rates of a finished run, from its processes' reports. Remote actors' env steps are
+/// counted by their transitions the replay server received (one per env step).
 fn measure(launch: &Launch, duration: Duration) -> Result<Row> {
     let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
     let mut env_steps = 0.0;
@@ -71,9 +154,13 @@ fn measure(launch: &Launch, duration: Duration) -> Result<Row> {
     }
     let replay: ReplayReport = run_dir.read_report(Role::ReplayServer)?;
     let learner: LearnerReport = run_dir.read_report(Role::Learner)?;
+    if launch.all_actors() > launch.actors {
+        let (local_sent, _) = run_dir.transitions_sent();
+        env_steps += replay.received.saturating_sub(local_sent) as f64;
+    }
     let secs = duration.as_secs_f64();
     Ok(Row {
-        actors: launch.actors,
+        actors: launch.all_actors(),
         env_steps_per_s: env_steps / secs,
         ingested_per_s: replay.received as f64 / secs,
         updates_per_s: learner.updates as f64 / secs,

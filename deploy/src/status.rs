@@ -23,6 +23,8 @@ pub struct Status {
     pub replay: ReplayStats,
     /// Newest learner status.
     pub learner: LearnerStatus,
+    /// When the newest learner status arrived (None: never).
+    pub learner_heard: Option<Instant>,
     /// Episodes seen.
     pub episode_count: u64,
     recent: VecDeque<(bool, u64)>,
@@ -51,6 +53,7 @@ impl Status {
                 .context("subscribing to episodes")?,
             replay: ReplayStats::default(),
             learner: LearnerStatus::default(),
+            learner_heard: None,
             episode_count: 0,
             recent: VecDeque::with_capacity(RECENT),
             rate_base: None,
@@ -73,6 +76,7 @@ impl Status {
             .context("receiving learner status")?
         {
             self.learner = *s.payload();
+            self.learner_heard = Some(Instant::now());
         }
         while let Some(s) = self.episodes.receive().context("receiving episodes")? {
             let e = s.payload();

@@ -8,6 +8,12 @@
 //! actors first (they flush), then the evaluator and the learner (it checkpoints), then the
 //! replay server (it snapshots). A second Ctrl-C kills everything at once. At the end no
 //! iceoryx2 file of the run is left in `/dev/shm`.
+//!
+//! A run may span hosts ([`Host`]): the learner's host runs everything above plus the bridge
+//! ([`crate::link`]) that accepts the hosts of remote actors; a host of actors only runs its
+//! actors and a bridge to the learner's host, restarts its own actors, and ends when the
+//! learner's host has been silent for [`ORPHANED_AFTER`]. Lockstep needs every actor on one
+//! host and is refused otherwise.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -18,9 +24,47 @@ use throng_shared::config::Config;
 use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Report, Role, RunDir};
 use throng_shared::services::{self, Ipc, RunNamespace};
 
+use crate::link::Endpoint;
 use crate::process::{Check, Process};
 use crate::signals;
 use crate::status::Status;
+
+/// A host of actors only stops when the learner's status has not arrived for this long.
+pub const ORPHANED_AFTER: Duration = Duration::from_secs(30);
+
+/// Which part of a run this supervisor runs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Host {
+    /// The learner's host: replay server, learner, evaluator and actors `0..actors`; with
+    /// `remote_actors`, also the bridge accepting their hosts at the Zenoh endpoint `listen`
+    /// (they are actors `actors..actors + remote_actors`).
+    Main {
+        /// Actors on other hosts.
+        remote_actors: u32,
+        /// The Zenoh endpoint the bridge listens at.
+        listen: Option<String>,
+    },
+    /// A host of actors only: actors `first..first + actors` of the run's `all`, in the iceoryx2
+    /// domain `domain`, joined to the learner's host at the Zenoh endpoint `connect`.
+    Actors {
+        /// The first actor's id.
+        first: u32,
+        /// Actors of the run on every host.
+        all: u32,
+        /// The learner host's endpoint.
+        connect: String,
+        /// This host's domain name.
+        domain: String,
+    },
+}
+
+impl Host {
+    /// The learner's host with no remote actors.
+    pub const LOCAL: Host = Host::Main {
+        remote_actors: 0,
+        listen: None,
+    };
+}
 
 /// How a run is launched.
 #[derive(Debug, Clone)]
@@ -29,8 +73,10 @@ pub struct Launch {
     pub config: Config,
     /// The run id.
     pub run_id: String,
-    /// Number of actors.
+    /// Number of actors on this host.
     pub actors: u32,
+    /// Which part of the run this host runs.
+    pub host: Host,
     /// Stop after this long (None: until Ctrl-C, or until lockstep's rounds are done).
     pub duration: Option<Duration>,
     /// Where the actor, learner and replay-server binaries are.
@@ -106,10 +152,92 @@ fn check_not_running(ns: &RunNamespace) -> Result<()> {
     Ok(())
 }
 
-/// Runs one training run to its end.
+impl Launch {
+    /// This host's actor ids.
+    fn actor_ids(&self) -> std::ops::Range<u32> {
+        match &self.host {
+            Host::Main { .. } => 0..self.actors,
+            Host::Actors { first, .. } => *first..first + self.actors,
+        }
+    }
+
+    /// Actors of the run on every host.
+    pub fn all_actors(&self) -> u32 {
+        match &self.host {
+            Host::Main { remote_actors, .. } => self.actors + remote_actors,
+            Host::Actors { all, .. } => *all,
+        }
+    }
+
+    /// The bridge's endpoint and the remote actors it carries, if this host has a bridge.
+    fn bridge(&self) -> Option<(Endpoint, std::ops::Range<u32>)> {
+        match &self.host {
+            Host::Main {
+                remote_actors,
+                listen: Some(listen),
+            } if *remote_actors > 0 => Some((
+                Endpoint::Listen(listen.clone()),
+                self.actors..self.actors + remote_actors,
+            )),
+            Host::Main { .. } => None,
+            Host::Actors { connect, .. } => {
+                Some((Endpoint::Connect(connect.clone()), self.actor_ids()))
+            }
+        }
+    }
+
+    /// This host's iceoryx2 domain (None: the learner host's).
+    pub fn domain(&self) -> Option<&str> {
+        match &self.host {
+            Host::Main { .. } => None,
+            Host::Actors { domain, .. } => Some(domain),
+        }
+    }
+
+    /// Refuses what cannot work: remote actors without an endpoint (or the reverse), more
+    /// actors than the services allow, overlapping ids, and lockstep across hosts.
+    pub fn check(&self) -> Result<()> {
+        let max = self.config.services.max_actors;
+        if self.actors == 0 && matches!(self.host, Host::Actors { .. }) {
+            bail!("--actors must be at least 1 on a host of actors");
+        }
+        if self.all_actors() == 0 || self.all_actors() as usize > max {
+            bail!("the run's actors on every host must number 1..={max} (services.max_actors)");
+        }
+        match &self.host {
+            Host::Main {
+                remote_actors,
+                listen,
+            } => {
+                if (*remote_actors > 0) != listen.is_some() {
+                    bail!(
+                        "--remote-actors and --listen go together: remote actors reach this host through the bridge at --listen"
+                    );
+                }
+            }
+            Host::Actors { first, all, .. } => {
+                if first + self.actors > *all {
+                    bail!(
+                        "actors {first}..{} are not among the run's {all} (--all-actors)",
+                        first + self.actors
+                    );
+                }
+            }
+        }
+        if self.config.lockstep.enabled && self.bridge().is_some() {
+            bail!(
+                "lockstep needs every actor on the learner's host: a round cannot wait on another host's actors through the bridge (run without --lockstep, or without remote actors)"
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Runs one training run (or, on a host of actors, its part of one) to its end.
 pub fn run(launch: &Launch) -> Result<Outcome> {
+    launch.check()?;
     signals::install().context("installing signal handlers")?;
-    let ns = RunNamespace::new(&launch.run_id)?;
+    let ns = RunNamespace::in_domain(&launch.run_id, launch.domain())?;
     check_not_running(&ns)?;
     let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
     std::fs::create_dir_all(run_dir.root().join("logs")).context("creating the run directory")?;
@@ -207,6 +335,17 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
             break;
         }
         status.poll()?;
+        if matches!(launch.host, Host::Actors { .. })
+            && status
+                .learner_heard
+                .is_some_and(|t| t.elapsed() >= ORPHANED_AFTER)
+        {
+            tracing::warn!(
+                "nothing heard from the learner's host for {} s: it is gone, stopping this host's actors",
+                ORPHANED_AFTER.as_secs()
+            );
+            break;
+        }
         let line = status.line(started.elapsed(), restarts);
         if interactive {
             bar.set_message(line);
@@ -250,32 +389,40 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
         config_file.display().to_string(),
     ];
     let mut children = Vec::new();
-    let mut replay_args = common.clone();
-    replay_args.extend(["--actors".into(), launch.actors.to_string()]);
-    children.push(Process::new(
-        Role::ReplayServer,
-        bin("replay-server"),
-        replay_args,
-        log(&Role::ReplayServer),
-    ));
-    let mut learner_args = vec!["run".to_string()];
-    learner_args.extend(common.clone());
-    learner_args.push("--resume".into());
-    children.push(Process::new(
-        Role::Learner,
-        bin("learner"),
-        learner_args,
-        log(&Role::Learner),
-    ));
-    for i in 0..launch.actors {
+    let main = matches!(launch.host, Host::Main { .. });
+    if main {
+        let mut replay_args = common.clone();
+        replay_args.extend(["--actors".into(), launch.all_actors().to_string()]);
+        children.push(Process::new(
+            Role::ReplayServer,
+            bin("replay-server"),
+            replay_args,
+            log(&Role::ReplayServer),
+        ));
+        let mut learner_args = vec!["run".to_string()];
+        learner_args.extend(common.clone());
+        learner_args.push("--resume".into());
+        children.push(Process::new(
+            Role::Learner,
+            bin("learner"),
+            learner_args,
+            log(&Role::Learner),
+        ));
+    }
+    let domain: Vec<String> = launch
+        .domain()
+        .map(|d| vec!["--domain".to_string(), d.to_string()])
+        .unwrap_or_default();
+    for i in launch.actor_ids() {
         let mut args = vec!["run".to_string()];
         args.extend(common.clone());
         args.extend([
             "--actor-id".into(),
             i.to_string(),
             "--actors".into(),
-            launch.actors.to_string(),
+            launch.all_actors().to_string(),
         ]);
+        args.extend(domain.clone());
         children.push(Process::new(
             Role::Actor(i),
             bin("actor"),
@@ -283,14 +430,37 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
             log(&Role::Actor(i)),
         ));
     }
-    if launch.config.learner.eval_interval > 0 && !launch.config.lockstep.enabled {
+    if main && launch.config.learner.eval_interval > 0 && !launch.config.lockstep.enabled {
         let mut args = vec!["evaluate".to_string()];
-        args.extend(common);
+        args.extend(common.clone());
         children.push(Process::new(
             Role::Evaluator,
             bin("actor"),
             args,
             log(&Role::Evaluator),
+        ));
+    }
+    if let Some((endpoint, actors)) = launch.bridge() {
+        let mut args = vec!["link".to_string()];
+        args.extend(common);
+        let (side, at) = match endpoint {
+            Endpoint::Listen(e) => ("--listen", e),
+            Endpoint::Connect(e) => ("--connect", e),
+        };
+        args.extend([
+            side.to_string(),
+            at,
+            "--first-actor".into(),
+            actors.start.to_string(),
+            "--actors".into(),
+            actors.len().to_string(),
+        ]);
+        args.extend(domain);
+        children.push(Process::new(
+            Role::Link,
+            bin("supervisor"),
+            args,
+            log(&Role::Link),
         ));
     }
     for child in &mut children {
@@ -327,10 +497,12 @@ fn restart_args(role: Role, restarts: u32) -> Vec<String> {
 
 /// Stops every child in order; returns whether all exited 0.
 fn stop_children(children: &mut [Process], forced: &dyn Fn() -> bool) -> Result<bool> {
-    let stages: [&dyn Fn(&Role) -> bool; 3] = [
+    // The bridge goes last: remote actors' last batches and the learner's last weights cross it.
+    let stages: [&dyn Fn(&Role) -> bool; 4] = [
         &|r| matches!(r, Role::Actor(_)),
         &|r| matches!(r, Role::Learner | Role::Evaluator),
         &|r| matches!(r, Role::ReplayServer),
+        &|r| matches!(r, Role::Link),
     ];
     let mut clean = true;
     for stage in stages {
@@ -381,14 +553,37 @@ fn print_summary(
         launch.run_id,
         elapsed.as_secs_f64()
     );
-    let actors: Vec<ActorReport> = (0..launch.actors)
+    let actors: Vec<ActorReport> = launch
+        .actor_ids()
         .filter_map(|i| read(run_dir, Role::Actor(i)))
         .collect();
     let versions: Vec<u64> = actors.iter().map(|r| r.weights_loaded).collect();
     let env_steps: u64 = actors.iter().map(|r| r.env_steps).sum();
     // Every actor process (restarted ones and earlier sessions too) kept a counter file.
     let (sent, processes) = run_dir.transitions_sent();
-    if let Some(replay) = read::<ReplayReport>(run_dir, Role::ReplayServer) {
+    if let Host::Actors { .. } = launch.host {
+        println!(
+            "  transitions: {sent} sent by {processes} actor process(es) of this host (the learner host's replay server counts what arrived and what was lost)"
+        );
+        println!(
+            "  env steps of the last actor processes: {env_steps}; weight versions loaded: {versions:?}"
+        );
+        println!(
+            "  restarts: {restarts}; shared-memory files left: {}",
+            leftovers.len()
+        );
+        println!("  files: {}", run_dir.root().display());
+        return;
+    }
+    let remote = launch.all_actors() - launch.actors;
+    if let Some(replay) = read::<ReplayReport>(run_dir, Role::ReplayServer)
+        && remote > 0
+    {
+        println!(
+            "  transitions: {sent} sent by this host's {} actor(s) ({remote} remote actors count theirs on their hosts), {} received from all, {} stored, {} lost (seen by the replay server as gaps)",
+            launch.actors, replay.received, replay.inserted, replay.lost,
+        );
+    } else if let Some(replay) = read::<ReplayReport>(run_dir, Role::ReplayServer) {
         let lost = sent.saturating_sub(replay.received);
         println!(
             "  transitions: {sent} sent by {processes} actor process(es) of {} actor(s), {} received, {} stored, {lost} lost",
@@ -415,4 +610,45 @@ fn print_summary(
     );
     println!("  files: {}", run_dir.root().display());
     println!("    config.toml, metrics.jsonl, checkpoints/, replay/, reports/, logs/, plots/");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn launch(host: Host, lockstep: bool) -> Result<Launch> {
+        let mut config = Config::load(None, &[])?;
+        config.lockstep.enabled = lockstep;
+        Ok(Launch {
+            config,
+            run_id: "check".into(),
+            actors: 2,
+            host,
+            duration: None,
+            bin_dir: PathBuf::new(),
+        })
+    }
+
+    #[test]
+    fn what_cannot_work_across_hosts_is_refused_with_a_reason() -> Result<()> {
+        let remote = |listen: Option<&str>| Host::Main {
+            remote_actors: 2,
+            listen: listen.map(str::to_string),
+        };
+        let message = |l: Launch| l.check().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(message(launch(remote(None), false)?).contains("--listen"));
+        assert!(message(launch(remote(Some("tcp/127.0.0.1:7447")), true)?).contains("lockstep"));
+        launch(remote(Some("tcp/127.0.0.1:7447")), false)?.check()?;
+        let actors = |first: u32, all: u32| Host::Actors {
+            first,
+            all,
+            connect: "tcp/127.0.0.1:7447".into(),
+            domain: "actors".into(),
+        };
+        assert!(message(launch(actors(3, 4), false)?).contains("not among"));
+        let ok = launch(actors(2, 4), false)?;
+        ok.check()?;
+        assert_eq!(ok.actor_ids(), 2..4);
+        Ok(())
+    }
 }

@@ -72,36 +72,54 @@ pub enum ServiceError {
 /// The directory holding every run's iceoryx2 root (`<ROOTS>/<run-id>/`), private to its user.
 pub const ROOTS: &str = "/tmp/iceoryx2/throng";
 
-/// One run's namespace: the service-name prefix and the iceoryx2 configuration.
+/// One run's namespace on one host: the service-name prefix and the iceoryx2 configuration.
+///
+/// A run spans one shared-memory domain per host. The main host's domain has no name; a host
+/// that runs only actors may name its own (`--domain`), so that two domains can share one
+/// machine (as the tests do) with their own files and records. Service names do not depend on
+/// the domain: the bridge (`supervisor link`) joins the domains by name.
 #[derive(Debug, Clone)]
 pub struct RunNamespace {
     run_id: String,
+    domain: Option<String>,
     iceoryx: IoxConfig,
 }
 
+/// Whether `id` can be part of a service name and a file prefix.
+fn usable_id(id: &str) -> bool {
+    !id.is_empty()
+        && id.len() <= 48
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
 impl RunNamespace {
-    /// The namespace of run `run_id`.
+    /// The namespace of run `run_id` in the main host's domain.
     pub fn new(run_id: &str) -> Result<Self, ServiceError> {
-        let usable = !run_id.is_empty()
-            && run_id.len() <= 48
-            && run_id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !usable {
-            return Err(ServiceError::BadRunId(run_id.to_string()));
+        Self::in_domain(run_id, None)
+    }
+
+    /// The namespace of run `run_id` in `domain` (None: the main host's).
+    pub fn in_domain(run_id: &str, domain: Option<&str>) -> Result<Self, ServiceError> {
+        let bad = || {
+            ServiceError::BadRunId(
+                domain.map_or(run_id.to_string(), |d| format!("{run_id} (domain {d})")),
+            )
+        };
+        if !usable_id(run_id) || !domain.is_none_or(usable_id) {
+            return Err(bad());
         }
-        let mut iceoryx = IoxConfig::default();
-        let prefix = Self::file_prefix_of(run_id);
-        iceoryx.global.prefix = FileName::new(prefix.as_bytes())
-            .map_err(|_| ServiceError::BadRunId(run_id.to_string()))?;
-        let root = Self::root_dir_of(run_id);
-        let root = Path::new(root.to_string_lossy().as_bytes())
-            .map_err(|_| ServiceError::BadRunId(run_id.to_string()))?;
-        iceoryx.global.set_root_path(&root);
-        Ok(Self {
+        let mut ns = Self {
             run_id: run_id.to_string(),
-            iceoryx,
-        })
+            domain: domain.map(str::to_string),
+            iceoryx: IoxConfig::default(),
+        };
+        ns.iceoryx.global.prefix = FileName::new(ns.file_prefix().as_bytes()).map_err(|_| bad())?;
+        let root = ns.root_dir();
+        let root = Path::new(root.to_string_lossy().as_bytes()).map_err(|_| bad())?;
+        ns.iceoryx.global.set_root_path(&root);
+        Ok(ns)
     }
 
     /// The run id.
@@ -109,24 +127,23 @@ impl RunNamespace {
         &self.run_id
     }
 
-    /// The prefix of every file the run's iceoryx2 nodes create in `/dev/shm`.
+    /// The prefix of every file the run's iceoryx2 nodes create in `/dev/shm`:
+    /// `throng_<run-id>.` (`throng-<domain>_<run-id>.` in a named domain). Ids have no '.', so
+    /// no run's prefix is the start of another's (with `_` as the end, run `p` would own the
+    /// files of run `p_x`), nor a domain's the start of another domain's.
     pub fn file_prefix(&self) -> String {
-        Self::file_prefix_of(&self.run_id)
-    }
-
-    /// `throng_<run-id>.`: run ids have no '.', so no run's prefix is the start of another's
-    /// (with `_` as the end, run `p` would own the files of run `p_x`).
-    fn file_prefix_of(run_id: &str) -> String {
-        format!("throng_{run_id}.")
+        match &self.domain {
+            None => format!("throng_{}.", self.run_id),
+            Some(d) => format!("throng-{d}_{}.", self.run_id),
+        }
     }
 
     /// The directory under which iceoryx2 keeps the run's node and service records.
     pub fn root_dir(&self) -> PathBuf {
-        Self::root_dir_of(&self.run_id)
-    }
-
-    fn root_dir_of(run_id: &str) -> PathBuf {
-        PathBuf::from(format!("{ROOTS}/{run_id}/"))
+        match &self.domain {
+            None => PathBuf::from(format!("{ROOTS}/{}/", self.run_id)),
+            Some(d) => PathBuf::from(format!("{ROOTS}/{}.{d}/", self.run_id)),
+        }
     }
 
     /// Creates `path` (for [`ROOTS`]) owner-only (0700) if it is missing, closes it to others if
@@ -334,6 +351,10 @@ impl<P: ?Sized + Payload<H>, H: Debug + ZeroCopySend> PubSub<P, H> {
 /// iceoryx2's default number of samples a subscriber may hold borrowed.
 const BORROWED: usize = 2;
 
+/// The publisher and the subscriber the bridge (`supervisor link`) holds on each service it
+/// bridges between hosts, on both sides: counted in those services' limits.
+const LINK: usize = 1;
+
 impl PubSubQos {
     /// Every sample kept until read, `buffer` per subscriber; no history.
     const fn lossless(publishers: usize, subscribers: usize, buffer: usize) -> Self {
@@ -378,10 +399,10 @@ impl<P: ?Sized, H> PubSub<P, H> {
 /// limiter), the first actor would get all the bandwidth and the others none. With one
 /// service each, the replay server reads them round-robin. Two publishers are allowed so that a
 /// restarted actor can open its service before its dead predecessor is cleaned up; the replay
-/// server may hold its whole buffer borrowed.
+/// server may hold its whole buffer borrowed. The bridge of a remote actor adds its own ports on both hosts.
 pub const TRANSITIONS: PubSub<TransitionBatch> = PubSub::new("transitions", |s| PubSubQos {
     borrowed: s.transitions_buffer,
-    ..PubSubQos::lossless(2, 2, s.transitions_buffer)
+    ..PubSubQos::lossless(2 + LINK, 2 + LINK, s.transitions_buffer)
 });
 
 /// Opens `transitions/<actor>`.
@@ -397,13 +418,14 @@ pub fn open_transitions(
 
 /// `episodes`: actors → learner (and the supervisor), finished-episode statistics.
 pub const EPISODES: PubSub<EpisodeStats> = PubSub::new("episodes", |s| {
-    PubSubQos::lossless(s.max_actors + 1, 4, 4096)
+    PubSubQos::lossless(s.max_actors + 1 + LINK, 4 + LINK, 4096)
 });
 
 /// `weights`: learner → actors; a late or restarted actor gets the latest, and an actor only
 /// ever wants the newest.
-pub const WEIGHTS: PubSub<[f32], WeightsHeader> =
-    PubSub::new("weights", |s| PubSubQos::newest(1, s.max_actors + 4));
+pub const WEIGHTS: PubSub<[f32], WeightsHeader> = PubSub::new("weights", |s| {
+    PubSubQos::newest(1 + LINK, s.max_actors + 4 + LINK)
+});
 
 /// `priorities`: learner → replay server, new priorities for sampled keys (lossless).
 pub const PRIORITIES: PubSub<[PriorityUpdate]> =
@@ -411,11 +433,11 @@ pub const PRIORITIES: PubSub<[PriorityUpdate]> =
 
 /// `replay-stats`: replay server → anyone, its counters; only the newest matters.
 pub const REPLAY_STATS: PubSub<ReplayStats> =
-    PubSub::new("replay-stats", |_| PubSubQos::newest(1, 8));
+    PubSub::new("replay-stats", |_| PubSubQos::newest(1 + LINK, 8 + LINK));
 
 /// `learner-status`: learner → anyone, its progress; only the newest matters.
 pub const LEARNER_STATUS: PubSub<LearnerStatus> =
-    PubSub::new("learner-status", |_| PubSubQos::newest(1, 8));
+    PubSub::new("learner-status", |_| PubSubQos::newest(1 + LINK, 8 + LINK));
 
 /// `evaluations`: evaluator → learner, greedy evaluation results (lossless, rare).
 pub const EVALUATIONS: PubSub<EvaluationResult> =
@@ -644,6 +666,15 @@ mod tests {
         let other = RunNamespace::new("exp-7_a_x").unwrap();
         assert!(!other.file_prefix().starts_with(&ns.file_prefix()));
         assert!(!ns.file_prefix().starts_with(&other.file_prefix()));
+        // A named domain keeps the service names and owns its own files and records.
+        let remote = RunNamespace::in_domain("exp-7_a", Some("host-b")).unwrap();
+        assert_eq!(remote.service_name("weights"), ns.service_name("weights"));
+        assert_eq!(remote.file_prefix(), "throng-host-b_exp-7_a.");
+        for p in [ns.file_prefix(), other.file_prefix()] {
+            assert!(!remote.file_prefix().starts_with(&p) && !p.starts_with(&remote.file_prefix()));
+        }
+        assert_ne!(remote.root_dir(), ns.root_dir());
+        assert!(RunNamespace::in_domain("exp", Some("a.b")).is_err());
     }
 
     #[test]

@@ -4,7 +4,13 @@
 //! Rules on every type here: fixed size, explicit discriminants for anything enum-like (carried
 //! as `u32`), no pointers, and a layout pinned by a test. A change of any layout bumps
 //! [`LAYOUT_VERSION`], which every transition batch carries and the replay server checks.
+//!
+//! The types that cross hosts (`supervisor link`) are also [`Pod`]: no padding, so every byte
+//! is a field's and a value can travel as its bytes ([`bytemuck::bytes_of`], [`copy_parts`]).
 
+use std::mem::MaybeUninit;
+
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the transition layout; the replay server refuses batches with another.
@@ -35,7 +41,7 @@ pub const MAX_PRIORITY: f32 = 1.0e4;
 
 /// What the robot perceives at one control step: the last [`FRAMES`] laser scans and its goal
 /// and velocity.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct Observation {
     /// Ranges in millimetres, `scans[FRAMES - 1]` the newest; beams past the configured count
@@ -58,7 +64,7 @@ impl Observation {
 }
 
 /// One n-step transition (s_t, a_t, R_t, γ^k, s_{t+k}), k ≤ n, assembled on the actor.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct Transition {
     /// s_t.
@@ -97,7 +103,7 @@ impl Transition {
 pub const END_OF_ROUND: u32 = 1;
 
 /// One `transitions` message: up to [`TRANSITIONS_PER_BATCH`] transitions from one actor.
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct TransitionBatch {
     /// Must equal [`LAYOUT_VERSION`].
@@ -124,7 +130,7 @@ pub struct TransitionBatch {
 }
 
 /// The user header of a `weights` message, whose payload is the flat `[f32]` parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct WeightsHeader {
     /// Counts publications from 1.
@@ -186,7 +192,7 @@ impl Outcome {
 }
 
 /// One `episodes` message: the statistics of a finished episode.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct EpisodeStats {
     /// The actor that ran it.
@@ -335,7 +341,16 @@ pub const REJECT_REASONS: usize = RejectReason::BadPriority as usize + 1;
 
 /// One `replay-stats` message: the replay server's counters.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    Pod,
+    Zeroable,
+    serde::Serialize,
+    serde::Deserialize,
 )]
 #[repr(C)]
 pub struct ReplayStats {
@@ -406,7 +421,7 @@ pub struct EvaluationResult {
 }
 
 /// One `learner-status` message: what the supervisor shows of the learner.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct LearnerStatus {
     /// Updates performed (continues across resumes).
@@ -417,6 +432,33 @@ pub struct LearnerStatus {
     pub loss: f32,
     /// Share of the last report period spent waiting for data.
     pub data_wait: f32,
+}
+
+/// Copies `parts`, which hold `len` bytes in all, into `dst` as its bytes: one copy from a
+/// received (possibly fragmented) message into a loaned shared-memory sample. Returns whether
+/// the parts filled `dst` exactly; when `len` is not its size nothing is copied, and when the
+/// parts do not add up to `len` the values must not be used.
+pub fn copy_parts<'a, T: Pod>(
+    dst: &mut [MaybeUninit<T>],
+    len: usize,
+    parts: impl Iterator<Item = &'a [u8]>,
+) -> bool {
+    if len != std::mem::size_of_val(dst) {
+        return false;
+    }
+    // SAFETY: `dst` is `len` writable bytes; writing bytes into `MaybeUninit` is always sound,
+    // and every byte pattern is a valid `T` (Pod), so once all `len` bytes are written the
+    // values are initialised.
+    let out = unsafe { std::slice::from_raw_parts_mut(dst.as_mut_ptr().cast::<u8>(), len) };
+    let mut at = 0;
+    for part in parts {
+        let Some(room) = out.get_mut(at..at + part.len()) else {
+            return false;
+        };
+        room.copy_from_slice(part);
+        at += part.len();
+    }
+    at == len
 }
 
 #[cfg(test)]
@@ -450,6 +492,35 @@ mod tests {
         assert_eq!(size_of::<ReplayStats>(), 168);
         assert_eq!(size_of::<LearnerStatus>(), 24);
         assert_eq!(size_of::<EvaluationResult>(), 64);
+    }
+
+    #[test]
+    fn values_cross_as_their_bytes_in_any_fragments() {
+        let stats = LearnerStatus {
+            updates: 7,
+            weights_version: 3,
+            loss: 0.5,
+            data_wait: 0.25,
+        };
+        let bytes = bytemuck::bytes_of(&stats).to_vec();
+        for cut in [0, 1, 9, bytes.len()] {
+            let mut dst = [MaybeUninit::<LearnerStatus>::uninit()];
+            let (a, b) = bytes.split_at(cut);
+            assert!(copy_parts(&mut dst, bytes.len(), [a, b].into_iter()));
+            // SAFETY: copy_parts filled it.
+            assert_eq!(unsafe { dst[0].assume_init() }, stats);
+        }
+        let mut dst = [MaybeUninit::<LearnerStatus>::uninit()];
+        assert!(!copy_parts(
+            &mut dst,
+            bytes.len() - 1,
+            [&bytes[1..]].into_iter()
+        ));
+        assert!(!copy_parts(
+            &mut dst,
+            bytes.len(),
+            [&bytes[..4]].into_iter()
+        ));
     }
 
     #[test]

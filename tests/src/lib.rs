@@ -47,6 +47,17 @@ impl TestRun {
     /// A run with exactly the id `run_id` (see [`TestRun::new`]).
     pub fn with_id(run_id: String, toml: &str) -> Self {
         let dir = std::env::temp_dir().join(format!("throng-e2e-{run_id}"));
+        Self::in_dir(dir, run_id, toml)
+    }
+
+    /// The same run as seen from another host named `host`: the same id and configuration, its
+    /// own directory (and so its own `runs/`).
+    pub fn on_host(&self, host: &str, toml: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("throng-e2e-{}-{host}", self.run_id));
+        Self::in_dir(dir, self.run_id.clone(), toml)
+    }
+
+    fn in_dir(dir: PathBuf, run_id: String, toml: &str) -> Self {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("creating the test directory");
         let config = dir.join("config.toml");

@@ -19,6 +19,8 @@ pub enum Role {
     Actor(u32),
     /// The greedy evaluator.
     Evaluator,
+    /// The bridge to the other hosts of the run (`supervisor link`).
+    Link,
 }
 
 impl std::fmt::Display for Role {
@@ -28,6 +30,7 @@ impl std::fmt::Display for Role {
             Role::Learner => f.write_str("learner"),
             Role::Actor(i) => write!(f, "actor-{i}"),
             Role::Evaluator => f.write_str("evaluator"),
+            Role::Link => f.write_str("link"),
         }
     }
 }

@@ -1,0 +1,353 @@
+//! `supervisor bench-link`: what the bridge between hosts carries, against local shared memory,
+//! measured in one run on this machine. Two bridge processes (`supervisor link`, one per
+//! iceoryx2 domain, as two hosts would run them) are joined over 127.0.0.1; then, alternating:
+//!
+//! - **transitions/s**: a publisher sends full transition batches as fast as the path takes
+//!   them (lossless, with back-pressure), and a subscriber in the learner host's domain reads
+//!   each batch as it arrives (its sequence and every transition's reward), once from the
+//!   same domain (shared memory) and once from the other domain through both bridges;
+//! - **weight latency**: the learner host publishes weights of the default network's size
+//!   every 100 ms, and subscribers in both domains note when each version arrives.
+
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use throng_shared::config::Config;
+use throng_shared::services::{self, RunNamespace};
+use throng_shared::wire::{
+    LAYOUT_VERSION, TRANSITIONS_PER_BATCH, Transition, TransitionBatch, WeightsHeader,
+};
+
+/// The remote side's domain.
+const DOMAIN: &str = "bench";
+/// Weights publications per second.
+const WEIGHTS_PERIOD: Duration = Duration::from_millis(100);
+
+/// One measurement of both paths.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct LinkFigures {
+    /// Transitions per second read from shared memory on one host.
+    pub local_transitions_per_s: f64,
+    /// The same, sent on the other host and carried by the bridge.
+    pub bridged_transitions_per_s: f64,
+    /// Median and 99th percentile of the weights' delivery, one host (ms).
+    pub local_weights_ms: (f64, f64),
+    /// The same across the bridge (ms).
+    pub bridged_weights_ms: (f64, f64),
+    /// Parameters per weights publication.
+    pub weights_values: usize,
+}
+
+/// Runs `rounds` rounds of `seconds` per path and figure; prints and returns each round.
+pub fn run(
+    config: &Config,
+    seconds: f64,
+    rounds: u32,
+    weights_values: usize,
+) -> Result<Vec<LinkFigures>> {
+    let run_id = format!("bench-link-{}", std::process::id());
+    let main = RunNamespace::new(&run_id)?;
+    let remote = RunNamespace::in_domain(&run_id, Some(DOMAIN))?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .context("choosing a free port on 127.0.0.1")?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut links = Links(vec![
+        spawn_link(&run_id, &["--listen", &endpoint])?,
+        spawn_link(&run_id, &["--connect", &endpoint, "--domain", DOMAIN])?,
+    ]);
+    let duration = Duration::from_secs_f64(seconds);
+    let mut figures = Vec::new();
+    for round in 1..=rounds {
+        let local = transitions_per_s(config, &main, &main, duration, 2 * u64::from(round))?;
+        let bridged =
+            transitions_per_s(config, &remote, &main, duration, 2 * u64::from(round) + 1)?;
+        let (local_weights_ms, bridged_weights_ms) =
+            weights_latency(config, &main, &remote, duration, weights_values)?;
+        let f = LinkFigures {
+            local_transitions_per_s: local,
+            bridged_transitions_per_s: bridged,
+            local_weights_ms,
+            bridged_weights_ms,
+            weights_values,
+        };
+        println!(
+            "round {round}: transitions/s local {:.0}, bridged {:.0} ({:.2} of local); weights ({} values) median / p99 local {:.2} / {:.2} ms, bridged {:.2} / {:.2} ms",
+            f.local_transitions_per_s,
+            f.bridged_transitions_per_s,
+            f.bridged_transitions_per_s / f.local_transitions_per_s,
+            weights_values,
+            f.local_weights_ms.0,
+            f.local_weights_ms.1,
+            f.bridged_weights_ms.0,
+            f.bridged_weights_ms.1
+        );
+        figures.push(f);
+    }
+    links.stop()?;
+    services::remove_run_files_if_last(&main);
+    services::remove_run_files_if_last(&remote);
+    Ok(figures)
+}
+
+/// The bridge processes, stopped (SIGINT, then waited for) however the bench ends.
+struct Links(Vec<Child>);
+
+impl Links {
+    fn stop(&mut self) -> Result<()> {
+        for child in &mut self.0 {
+            // SAFETY: kill(2) on our own child's pid.
+            unsafe {
+                libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+            }
+        }
+        for mut child in self.0.drain(..) {
+            let status = child.wait().context("waiting for a bridge process")?;
+            if !status.success() {
+                return Err(anyhow!("a bridge process failed: {status}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Links {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+fn spawn_link(run_id: &str, side: &[&str]) -> Result<Child> {
+    let exe = std::env::current_exe().context("locating the supervisor binary")?;
+    Command::new(exe)
+        .args([
+            "link",
+            "--run-id",
+            run_id,
+            "--first-actor",
+            "1",
+            "--actors",
+            "1",
+        ])
+        .args(side)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .context("starting a bridge process")
+}
+
+/// Full batches per second from a publisher in `from` to a reader in `to`, over `duration`
+/// from the first arrival; × [`TRANSITIONS_PER_BATCH`]. Batches of an earlier measurement
+/// (another `incarnation`) still under way are skipped.
+fn transitions_per_s(
+    config: &Config,
+    from: &RunNamespace,
+    to: &RunNamespace,
+    duration: Duration,
+    incarnation: u64,
+) -> Result<f64> {
+    // Actor 1 is the one both bridges carry; actor 0 stays on its host.
+    let actor = if from.file_prefix() == to.file_prefix() {
+        0
+    } else {
+        1
+    };
+    let node = to.quiet_node("bench-reader")?;
+    let subscriber = services::open_transitions(&node, to, config, actor)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("subscribing to transitions: {e:?}"))?;
+    let stopping = Arc::new(AtomicBool::new(false));
+    let sender = {
+        let (from, config, stopping) = (from.clone(), config.clone(), stopping.clone());
+        std::thread::spawn(move || send_batches(&from, &config, actor, incarnation, stopping))
+    };
+    let mut first: Option<Instant> = None;
+    let (mut batches, mut expected, mut checksum) = (0u64, None, 0.0f64);
+    let deadline = Instant::now() + duration * 4;
+    while first.is_none_or(|t| t.elapsed() < duration) && Instant::now() < deadline {
+        let Some(sample) = subscriber.receive().context("receiving a batch")? else {
+            std::thread::yield_now();
+            continue;
+        };
+        let batch = sample.payload();
+        if batch.incarnation != incarnation {
+            continue;
+        }
+        if expected.is_some_and(|s| s != batch.sequence) {
+            return Err(anyhow!(
+                "batch {} arrived where {expected:?} was due",
+                batch.sequence
+            ));
+        }
+        expected = Some(batch.sequence + 1);
+        checksum += batch
+            .transitions
+            .iter()
+            .map(|t| f64::from(t.reward))
+            .sum::<f64>();
+        if first.is_none() {
+            first = Some(Instant::now());
+        } else {
+            batches += 1;
+        }
+    }
+    stopping.store(true, Ordering::Relaxed);
+    let elapsed = first.map_or(Duration::ZERO, |t| t.elapsed()).as_secs_f64();
+    sender
+        .join()
+        .map_err(|_| anyhow!("the sending thread panicked"))??;
+    drop(subscriber);
+    std::hint::black_box(checksum);
+    if batches == 0 {
+        return Err(anyhow!("no batch arrived within {:?}", duration * 4));
+    }
+    Ok(batches as f64 * TRANSITIONS_PER_BATCH as f64 / elapsed)
+}
+
+/// Sends full batches on `transitions/<actor>` of `ns` until `stopping`.
+fn send_batches(
+    ns: &RunNamespace,
+    config: &Config,
+    actor: u32,
+    incarnation: u64,
+    stopping: Arc<AtomicBool>,
+) -> Result<()> {
+    let node = ns.quiet_node("bench-sender")?;
+    let service = services::open_transitions(&node, ns, config, actor)?;
+    let publisher =
+        services::transitions_publisher(&service, stopping.clone(), Duration::from_millis(200))?;
+    let mut batch = Box::new(TransitionBatch {
+        layout_version: LAYOUT_VERSION,
+        actor_id: actor,
+        incarnation,
+        sequence: 0,
+        sent_before: 0,
+        policy_version: 1,
+        round: 0,
+        len: TRANSITIONS_PER_BATCH as u32,
+        flags: 0,
+        transitions: [Transition {
+            reward: 1.0,
+            ..Transition::ZERO
+        }; TRANSITIONS_PER_BATCH],
+    });
+    while !stopping.load(Ordering::Relaxed) {
+        let mut sample = publisher.loan_uninit().context("loaning a batch")?;
+        sample.payload_mut().write(*batch);
+        // SAFETY: written just above.
+        let sample = unsafe { sample.assume_init() };
+        if sample.send().is_err() {
+            // Only when stopping: the reader has gone.
+            break;
+        }
+        batch.sequence += 1;
+        batch.sent_before += TRANSITIONS_PER_BATCH as u64;
+    }
+    Ok(())
+}
+
+/// Median and 99th-percentile delivery times (ms) of weights published in `main` to a
+/// subscriber in `main` and to one in `remote`.
+fn weights_latency(
+    config: &Config,
+    main: &RunNamespace,
+    remote: &RunNamespace,
+    duration: Duration,
+    values: usize,
+) -> Result<((f64, f64), (f64, f64))> {
+    let sent: Arc<Mutex<Vec<Instant>>> = Arc::new(Mutex::new(Vec::new()));
+    let stopping = Arc::new(AtomicBool::new(false));
+    let readers: Vec<_> = [main.clone(), remote.clone()]
+        .into_iter()
+        .map(|ns| {
+            let (config, sent, stopping) = (config.clone(), sent.clone(), stopping.clone());
+            std::thread::spawn(move || read_weights(&ns, &config, &sent, &stopping))
+        })
+        .collect();
+    let node = main.quiet_node("bench-weights")?;
+    let publisher = services::WEIGHTS
+        .open(&node, main, config)?
+        .publisher_builder()
+        .initial_max_slice_len(values)
+        .create()
+        .map_err(|e| anyhow!("publishing weights: {e:?}"))?;
+    // The readers and the bridge's remote side connect first.
+    std::thread::sleep(Duration::from_millis(500));
+    let parameters = vec![0.5f32; values];
+    let started = Instant::now();
+    let mut version = 0u64;
+    while started.elapsed() < duration {
+        version += 1;
+        let mut sample = publisher
+            .loan_slice_uninit(values)
+            .context("loaning weights")?;
+        *sample.user_header_mut() = WeightsHeader {
+            version,
+            len: values as u64,
+            ..WeightsHeader::default()
+        };
+        let sample = sample.write_from_slice(&parameters);
+        sent.lock()
+            .map_err(|_| anyhow!("poisoned"))?
+            .push(Instant::now());
+        sample
+            .send()
+            .map_err(|e| anyhow!("publishing weights: {e:?}"))?;
+        std::thread::sleep(WEIGHTS_PERIOD);
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    stopping.store(true, Ordering::Relaxed);
+    let mut figures = Vec::new();
+    for reader in readers {
+        let mut ms = reader.join().map_err(|_| anyhow!("a reader panicked"))??;
+        if ms.is_empty() {
+            return Err(anyhow!("a weights reader got nothing"));
+        }
+        ms.sort_by(f64::total_cmp);
+        let at = |q: f64| ms[((ms.len() - 1) as f64 * q).round() as usize];
+        figures.push((at(0.5), at(0.99)));
+    }
+    Ok((figures[0], figures[1]))
+}
+
+/// Milliseconds from each version's publication to its arrival here (first arrival only).
+fn read_weights(
+    ns: &RunNamespace,
+    config: &Config,
+    sent: &Mutex<Vec<Instant>>,
+    stopping: &AtomicBool,
+) -> Result<Vec<f64>> {
+    let node = ns.quiet_node("bench-weights-reader")?;
+    let subscriber = services::WEIGHTS
+        .open(&node, ns, config)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("subscribing to weights: {e:?}"))?;
+    let mut seen = 0u64;
+    let mut ms = Vec::new();
+    while !stopping.load(Ordering::Relaxed) {
+        let Some(sample) = subscriber.receive().context("receiving weights")? else {
+            std::thread::sleep(Duration::from_micros(20));
+            continue;
+        };
+        let arrived = Instant::now();
+        let version = sample.user_header().version;
+        if version <= seen || sample.payload().len() as u64 != sample.user_header().len {
+            continue;
+        }
+        seen = version;
+        let sent = sent.lock().map_err(|_| anyhow!("poisoned"))?;
+        if let Some(at) = usize::try_from(version - 1).ok().and_then(|i| sent.get(i)) {
+            ms.push(arrived.duration_since(*at).as_secs_f64() * 1e3);
+        }
+    }
+    Ok(ms)
+}
