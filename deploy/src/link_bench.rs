@@ -67,7 +67,7 @@ pub fn run(
         let bridged =
             transitions_per_s(config, &remote, &main, duration, 2 * u64::from(round) + 1)?;
         let (local_weights_ms, bridged_weights_ms) =
-            weights_latency(config, &main, &remote, duration, weights_values)?;
+            weights_latency(config, &main, &remote, duration, weights_values, round)?;
         let f = LinkFigures {
             local_transitions_per_s: local,
             bridged_transitions_per_s: bridged,
@@ -255,21 +255,25 @@ fn send_batches(
 }
 
 /// Median and 99th-percentile delivery times (ms) of weights published in `main` to a
-/// subscriber in `main` and to one in `remote`.
+/// subscriber in `main` and to one in `remote`. Round `round` numbers its versions after every
+/// earlier round's, so that the last one of an earlier round (history) is never taken for one
+/// of this round's.
 fn weights_latency(
     config: &Config,
     main: &RunNamespace,
     remote: &RunNamespace,
     duration: Duration,
     values: usize,
+    round: u32,
 ) -> Result<((f64, f64), (f64, f64))> {
+    let base = u64::from(round) << 32;
     let sent: Arc<Mutex<Vec<Instant>>> = Arc::new(Mutex::new(Vec::new()));
     let stopping = Arc::new(AtomicBool::new(false));
     let readers: Vec<_> = [main.clone(), remote.clone()]
         .into_iter()
         .map(|ns| {
             let (config, sent, stopping) = (config.clone(), sent.clone(), stopping.clone());
-            std::thread::spawn(move || read_weights(&ns, &config, &sent, &stopping))
+            std::thread::spawn(move || read_weights(&ns, &config, &sent, base, &stopping))
         })
         .collect();
     let node = main.quiet_node("bench-weights")?;
@@ -283,7 +287,7 @@ fn weights_latency(
     std::thread::sleep(Duration::from_millis(500));
     let parameters = vec![0.5f32; values];
     let started = Instant::now();
-    let mut version = 0u64;
+    let mut version = base;
     while started.elapsed() < duration {
         version += 1;
         let mut sample = publisher
@@ -318,11 +322,13 @@ fn weights_latency(
     Ok((figures[0], figures[1]))
 }
 
-/// Milliseconds from each version's publication to its arrival here (first arrival only).
+/// Milliseconds from each version's publication (`sent[version - base - 1]`) to its arrival
+/// here (first arrival only).
 fn read_weights(
     ns: &RunNamespace,
     config: &Config,
     sent: &Mutex<Vec<Instant>>,
+    base: u64,
     stopping: &AtomicBool,
 ) -> Result<Vec<f64>> {
     let node = ns.quiet_node("bench-weights-reader")?;
@@ -331,7 +337,7 @@ fn read_weights(
         .subscriber_builder()
         .create()
         .map_err(|e| anyhow!("subscribing to weights: {e:?}"))?;
-    let mut seen = 0u64;
+    let mut seen = base;
     let mut ms = Vec::new();
     while !stopping.load(Ordering::Relaxed) {
         let Some(sample) = subscriber.receive().context("receiving weights")? else {
@@ -345,7 +351,10 @@ fn read_weights(
         }
         seen = version;
         let sent = sent.lock().map_err(|_| anyhow!("poisoned"))?;
-        if let Some(at) = usize::try_from(version - 1).ok().and_then(|i| sent.get(i)) {
+        if let Some(at) = usize::try_from(version - base - 1)
+            .ok()
+            .and_then(|i| sent.get(i))
+        {
             ms.push(arrived.duration_since(*at).as_secs_f64() * 1e3);
         }
     }

@@ -27,15 +27,9 @@ use throng_shared::config::{Config, DdpgConfig, Td3Config};
 use throng_shared::network::{CriticNetwork, PolicyNetwork, project_actions};
 use throng_shared::seed::{Rng, Stream, derive};
 
-/// The target action ã = project(μ'(s') + clip(noise, −clip, clip)), `[B, action_dim]`, with
-/// the speed floor `min_norm` of μ's own projection.
-pub fn smoothed_target_action(
-    next_action: Tensor<2>,
-    noise: Tensor<2>,
-    clip: f64,
-    min_norm: f32,
-) -> Tensor<2> {
-    project_actions(next_action + noise.clamp(-clip, clip), min_norm)
+/// The target action ã = project(μ'(s') + clip(noise, −clip, clip)), `[B, action_dim]`.
+pub fn smoothed_target_action(next_action: Tensor<2>, noise: Tensor<2>, clip: f64) -> Tensor<2> {
+    project_actions(next_action + noise.clamp(-clip, clip))
 }
 
 /// The clipped double-Q target y = R + γ^k · min(Q'₁, Q'₂), all `[B, 1]`.
@@ -110,8 +104,7 @@ impl Td3 {
             let next_action =
                 actor_target.forward(half.next_scans.clone(), half.next_state.clone());
             let noise = noise.clone().narrow(0, start, half.len());
-            let next_action =
-                smoothed_target_action(next_action, noise, clip, actor_target.min_action_norm());
+            let next_action = smoothed_target_action(next_action, noise, clip);
 
             // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)).
             let [next_q1, next_q2] = critic_targets.each_ref().map(|target| {
@@ -232,7 +225,6 @@ mod tests {
             t(&[0.1, 0.2, 0.5, 0.0, 0.9, 0.9], 3),
             t(&[0.3, -2.0, 0.1, 0.1, 0.5, 0.5], 3),
             0.5,
-            0.0,
         );
         let v = values(a);
         // Row 1: (0.1 + 0.3, 0.2 − 0.5): the −2 is clipped to −0.5.

@@ -45,8 +45,6 @@ pub struct NetworkSpec {
     pub outputs: usize,
     /// Value and advantage streams (DQN only).
     pub dueling: bool,
-    /// The least norm of a continuous action's linear part ([`project_action`]; μ only).
-    pub min_action_norm: f32,
 }
 
 impl NetworkSpec {
@@ -65,7 +63,6 @@ impl NetworkSpec {
             extra_inputs,
             outputs,
             dueling,
-            min_action_norm: 0.0,
         }
     }
 
@@ -76,10 +73,7 @@ impl NetworkSpec {
 
     /// The DDPG/TD3 actor μ(s): one output per action component, in [-1, 1].
     pub fn policy(config: &Config) -> Self {
-        Self {
-            min_action_norm: config.robot.min_action_norm(),
-            ..Self::base(config, 0, config.continuous_action_dim(), false)
-        }
+        Self::base(config, 0, config.continuous_action_dim(), false)
     }
 
     /// The DDPG critic Q(s, a).
@@ -272,8 +266,6 @@ pub struct PolicyNetwork {
     trunk: Trunk,
     dense: Dense,
     output: Linear,
-    /// The projection's floor on the speed (`NetworkSpec::min_action_norm`).
-    min_action_norm: f32,
 }
 
 impl PolicyNetwork {
@@ -283,7 +275,6 @@ impl PolicyNetwork {
             trunk: Trunk::new(spec, device),
             dense: Dense::new(spec.trunk_features() + STATE_DIM, &spec.hidden, device),
             output: LinearConfig::new(last_width(spec), spec.outputs).init(device),
-            min_action_norm: spec.min_action_norm,
         }
     }
 
@@ -291,15 +282,7 @@ impl PolicyNetwork {
     /// executes ([`project_actions`]): the critic scores exactly these actions.
     pub fn forward(&self, scans: Tensor<3>, state: Tensor<2>) -> Tensor<2> {
         let features = Tensor::cat(vec![self.trunk.forward(scans), state], 1);
-        project_actions(
-            tanh(self.output.forward(self.dense.forward(features))),
-            self.min_action_norm,
-        )
-    }
-
-    /// The floor of its projection on the speed, in units of the velocity limit.
-    pub fn min_action_norm(&self) -> f32 {
-        self.min_action_norm
+        project_actions(tanh(self.output.forward(self.dense.forward(features))))
     }
 
     /// Re-draws the output layer uniform in ±`bound` (Lillicrap et al.: 3e-3, so the first
@@ -314,41 +297,31 @@ impl PolicyNetwork {
 
 /// The one projection of a continuous action (units of the velocity limits) onto what the robot
 /// executes: every component into [-1, 1], then the linear velocity (the first two components)
-/// into the ring min_norm ≤ ‖a_xy‖ ≤ 1 along its direction, a · clamp(‖a_xy‖, min_norm, 1) /
-/// ‖a_xy‖, so min_speed ≤ |v| ≤ max_speed (`min_norm` is [`RobotConfig::min_action_norm`]; a
-/// zero velocity has no direction and stays zero). μ's output, the actors' noisy actions, the
-/// transitions they store and TD3's smoothed target actions all pass through it;
+/// onto the unit disc, a / max(1, ‖a_xy‖), so |v| ≤ max_speed. μ's output, the actors' noisy
+/// actions, the transitions they store and TD3's smoothed target actions all pass through it;
 /// [`project_actions`] is the same on a batch of tensors.
-///
-/// [`RobotConfig::min_action_norm`]: crate::config::RobotConfig::min_action_norm
-pub fn project_action(action: &mut [f32], min_norm: f32) {
+pub fn project_action(action: &mut [f32]) {
     for a in action.iter_mut() {
         *a = a.clamp(-1.0, 1.0);
     }
     let norm = action.iter().take(2).map(|a| a * a).sum::<f32>().sqrt();
-    // A projected action's norm can miss the bounds by rounding; leaving those alone makes the
+    // A projected action's norm can exceed 1 by rounding; leaving those alone makes the
     // projection idempotent, so an action projected twice is the same action.
-    let slack = 4.0 * f32::EPSILON;
-    let target = if norm > 1.0 + slack {
-        1.0
-    } else if norm > 0.0 && norm < min_norm * (1.0 - slack) {
-        min_norm
-    } else {
-        return;
-    };
-    for a in action.iter_mut().take(2) {
-        *a *= target / norm;
+    if norm > 1.0 + 4.0 * f32::EPSILON {
+        for a in action.iter_mut().take(2) {
+            *a /= norm;
+        }
     }
 }
 
 /// [`project_action`] on every row of `[batch, action_dim]` (differentiable).
-pub fn project_actions(actions: Tensor<2>, min_norm: f32) -> Tensor<2> {
+pub fn project_actions(actions: Tensor<2>) -> Tensor<2> {
     let [_, dim] = actions.dims();
     let actions = actions.clamp(-1.0, 1.0);
     let linear = actions.clone().narrow(1, 0, 2);
     // The small constant keeps the square root's gradient finite at a = 0.
     let norm = linear.clone().square().sum_dim(1).add_scalar(1e-12).sqrt();
-    let linear = linear * norm.clone().clamp(min_norm, 1.0) / norm;
+    let linear = linear / norm.clamp_min(1.0);
     if dim > 2 {
         Tensor::cat(vec![linear, actions.narrow(1, 2, dim - 2)], 1)
     } else {
@@ -692,45 +665,33 @@ mod tests {
                 ]
             })
             .collect();
-        for (dim, min_norm) in [(2usize, 0.0f32), (3, 0.0), (2, 1.0 / 3.0), (3, 0.5)] {
+        for dim in [2usize, 3] {
             let input: Vec<f32> = rows.iter().flat_map(|r| r[..dim].to_vec()).collect();
-            let projected: Vec<f32> = project_actions(
-                Tensor::from_data(TensorData::new(input, [rows.len(), dim]), &Device::flex()),
-                min_norm,
-            )
+            let projected: Vec<f32> = project_actions(Tensor::from_data(
+                TensorData::new(input, [rows.len(), dim]),
+                &Device::flex(),
+            ))
             .into_data()
             .iter::<f32>()
             .collect();
             for (i, row) in rows.iter().enumerate() {
                 let mut expected = row[..dim].to_vec();
-                project_action(&mut expected, min_norm);
+                project_action(&mut expected);
                 let got = &projected[i * dim..(i + 1) * dim];
-                let norm = got[0].hypot(got[1]);
-                assert!(norm <= 1.0 + 1e-6 && norm >= min_norm - 1e-6, "{got:?}");
+                assert!(got[0].hypot(got[1]) <= 1.0 + 1e-6);
                 for (g, e) in got.iter().zip(&expected) {
                     assert!((g - e).abs() < 1e-6, "{got:?} vs {expected:?}");
                 }
-                // Projecting twice changes nothing.
-                let mut again = expected.clone();
-                project_action(&mut again, min_norm);
-                assert_eq!(again, expected);
             }
         }
         // A corner of the square lands on the disc; a point inside it stays.
         let mut corner = [1.0f32, -1.0];
-        project_action(&mut corner, 0.0);
+        project_action(&mut corner);
         let s = std::f32::consts::FRAC_1_SQRT_2;
         assert!((corner[0] - s).abs() < 1e-6 && (corner[1] + s).abs() < 1e-6);
         let mut inside = [0.3f32, 0.4];
-        project_action(&mut inside, 0.0);
+        project_action(&mut inside);
         assert_eq!(inside, [0.3, 0.4]);
-        // Below the floor the speed is raised to it along the same direction.
-        let mut slow = [0.03f32, -0.04];
-        project_action(&mut slow, 0.5);
-        assert!(
-            (slow[0] - 0.3).abs() < 1e-6 && (slow[1] + 0.4).abs() < 1e-6,
-            "{slow:?}"
-        );
     }
 
     #[test]

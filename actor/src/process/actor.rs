@@ -307,8 +307,8 @@ impl Actor {
                     let action = self.noise[i].perturb(
                         &row[..width],
                         noise_kind,
-                        (sigma, theta),
-                        self.config.robot.min_action_norm(),
+                        sigma,
+                        theta,
                         &mut self.explore_rng[i],
                     );
                     // The transition stores `command.normalized`: exactly this action.

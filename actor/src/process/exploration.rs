@@ -53,14 +53,14 @@ pub struct ExplorationNoise {
 
 impl ExplorationNoise {
     /// μ(s) + this step's noise, through the projection μ's own output went through
-    /// (`project_action` with the speed floor `min_norm`): the action the robot executes.
-    /// Gaussian noise is drawn afresh; Ornstein–Uhlenbeck's state x moves by −θx + σ·N(0, 1).
+    /// (`project_action`): the action the robot executes. Gaussian noise is drawn afresh;
+    /// Ornstein–Uhlenbeck's state x moves by −θx + σ·N(0, 1).
     pub fn perturb(
         &mut self,
         mu: &[f32],
         kind: ActionNoise,
-        (sigma, theta): (f64, f64),
-        min_norm: f32,
+        sigma: f64,
+        theta: f64,
         rng: &mut Rng,
     ) -> [f32; ACTION_DIM] {
         let mut action = [0f32; ACTION_DIM];
@@ -71,7 +71,7 @@ impl ExplorationNoise {
             };
             *a = (f64::from(m) + *x) as f32;
         }
-        project_action(&mut action, min_norm);
+        project_action(&mut action);
         action
     }
 }
@@ -80,15 +80,11 @@ impl ExplorationNoise {
 mod tests {
     use super::*;
     use crate::sim::robot::Command;
-    use throng_shared::config::{Config, RobotConfig};
+    use throng_shared::config::Config;
 
     #[test]
     fn the_stored_action_is_the_projected_noisy_action_the_robot_executes() {
-        let limits = RobotConfig {
-            min_speed: 0.4,
-            ..Config::default().robot
-        };
-        let min_norm = limits.min_action_norm();
+        let limits = Config::default().robot;
         let mut rng = Rng::new(1);
         for kind in [ActionNoise::Gaussian, ActionNoise::OrnsteinUhlenbeck] {
             let mut noise = ExplorationNoise {
@@ -98,22 +94,19 @@ mod tests {
                 // μ(s) anywhere on the unit disc, noise large enough to leave it often.
                 let mu = [rng.range(-0.8, 0.8) as f32, rng.range(-0.8, 0.8) as f32];
                 let mut draws = rng.clone();
-                let action = noise.perturb(&mu, kind, (0.5, 0.15), min_norm, &mut rng);
-                let norm = action[0].hypot(action[1]);
-                assert!(norm <= 1.0 + 1e-6 && norm >= min_norm - 1e-6, "{action:?}");
+                let action = noise.perturb(&mu, kind, 0.5, 0.15, &mut rng);
+                assert!(action[0].hypot(action[1]) <= 1.0 + 1e-6, "{action:?}");
                 // What the actor stores (`command.normalized`) is this action, bit for bit.
                 let command = Command::from_normalized(&action, &limits);
                 assert_eq!(command.normalized(&limits), action);
-                let speed = command.vx.hypot(command.vy);
-                assert!(speed <= limits.max_speed * (1.0 + 1e-6));
-                assert!(speed >= limits.min_speed * (1.0 - 1e-6), "{command:?}");
+                assert!(command.vx.hypot(command.vy) <= limits.max_speed * (1.0 + 1e-6));
                 if kind == ActionNoise::Gaussian {
                     // ... and it is project(μ + σ·N(0, 1)).
                     let mut expected = [0f32; ACTION_DIM];
                     for (e, m) in expected.iter_mut().zip(mu) {
                         *e = (f64::from(m) + 0.5 * draws.normal()) as f32;
                     }
-                    project_action(&mut expected, min_norm);
+                    project_action(&mut expected);
                     assert_eq!(action, expected);
                 }
             }

@@ -45,13 +45,13 @@ impl Command {
 
     /// The command from a continuous action in units of the limits (DDPG, TD3), through the
     /// one projection the networks use too ([`project_action`]): components into [-1, 1], the
-    /// linear speed into [`min_speed`, `max_speed`]. `normalized` of the result gives the projected action back.
+    /// linear speed to `max_speed`. `normalized` of the result gives the projected action back.
     pub fn from_normalized(action: &[f32], limits: &RobotConfig) -> Self {
         let mut a = [0f32; ACTION_DIM];
         for (to, from) in a.iter_mut().zip(action) {
             *to = *from;
         }
-        project_action(&mut a, limits.min_action_norm());
+        project_action(&mut a);
         Self {
             vx: f64::from(a[0]) * limits.max_speed,
             vy: f64::from(a[1]) * limits.max_speed,

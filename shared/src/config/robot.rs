@@ -12,7 +12,6 @@ use crate::wire::MAX_BEAMS;
 pub struct RobotConfig {
     pub radius: f64,
     pub max_speed: f64,
-    pub min_speed: f64,
     pub max_turn_rate: f64,
     pub max_accel: f64,
     pub max_turn_accel: f64,
@@ -42,20 +41,10 @@ impl ActionGridConfig {
 }
 
 impl RobotConfig {
-    /// `min_speed` in units of `max_speed`: the least norm of a continuous action's linear part.
-    pub fn min_action_norm(&self) -> f32 {
-        (self.min_speed / self.max_speed) as f32
-    }
-
     /// Checks `[robot]`.
     pub fn check(&self, c: &mut Checker) {
         c.positive("radius", self.radius);
         c.positive("max_speed", self.max_speed);
-        c.require(
-            "min_speed",
-            (0.0..self.max_speed).contains(&self.min_speed),
-            "must be in [0, robot.max_speed)",
-        );
         c.non_negative("max_turn_rate", self.max_turn_rate);
         c.positive("max_accel", self.max_accel);
         c.positive("max_turn_accel", self.max_turn_accel);
