@@ -169,7 +169,7 @@ struct OutgoingValue<T: Debug + ZeroCopySend + 'static> {
     subscriber: Subscriber<Ipc, T, ()>,
     publisher: zenoh::pubsub::Publisher<'static>,
     /// Newest-only services: the last value and when it was sent.
-    newest: Option<(Vec<u8>, Instant)>,
+    newest: Option<(ZBytes, Instant)>,
     resend: bool,
 }
 
@@ -177,11 +177,12 @@ impl<T: Debug + ZeroCopySend + Pod> Outgoing for OutgoingValue<T> {
     fn forward(&mut self) -> Result<usize> {
         let mut sent = 0;
         while let Some(sample) = self.subscriber.receive().context("receiving to forward")? {
-            let bytes = bytemuck::bytes_of(sample.payload()).to_vec();
-            sent += put(&self.publisher, bytes.clone())?;
+            let bytes = ZBytes::from(bytemuck::bytes_of(sample.payload()).to_vec());
             if self.resend {
-                self.newest = Some((bytes, Instant::now()));
+                // A ZBytes clone shares the buffer.
+                self.newest = Some((bytes.clone(), Instant::now()));
             }
+            sent += put(&self.publisher, bytes)?;
         }
         sent += resend_due(&self.publisher, &mut self.newest)?;
         Ok(sent)
@@ -192,7 +193,7 @@ impl<T: Debug + ZeroCopySend + Pod> Outgoing for OutgoingValue<T> {
 struct OutgoingWeights {
     subscriber: Subscriber<Ipc, [f32], WeightsHeader>,
     publisher: zenoh::pubsub::Publisher<'static>,
-    newest: Option<(Vec<u8>, Instant)>,
+    newest: Option<(ZBytes, Instant)>,
 }
 
 impl Outgoing for OutgoingWeights {
@@ -204,8 +205,9 @@ impl Outgoing for OutgoingWeights {
             let mut bytes = Vec::with_capacity(header.len() + values.len());
             bytes.extend_from_slice(header);
             bytes.extend_from_slice(values);
-            sent += put(&self.publisher, bytes.clone())?;
-            self.newest = Some((bytes, Instant::now()));
+            let bytes = ZBytes::from(bytes);
+            self.newest = Some((bytes.clone(), Instant::now()));
+            sent += put(&self.publisher, bytes)?;
         }
         sent += resend_due(&self.publisher, &mut self.newest)?;
         Ok(sent)
@@ -213,9 +215,9 @@ impl Outgoing for OutgoingWeights {
 }
 
 /// Publishes `bytes` on Zenoh; returns 1.
-fn put(publisher: &zenoh::pubsub::Publisher<'static>, bytes: Vec<u8>) -> Result<usize> {
+fn put(publisher: &zenoh::pubsub::Publisher<'static>, bytes: ZBytes) -> Result<usize> {
     publisher
-        .put(ZBytes::from(bytes))
+        .put(bytes)
         .wait()
         .map_err(|e| anyhow!("sending {} over Zenoh: {e}", publisher.key_expr()))?;
     Ok(1)
@@ -224,7 +226,7 @@ fn put(publisher: &zenoh::pubsub::Publisher<'static>, bytes: Vec<u8>) -> Result<
 /// Sends the newest value again if [`RESEND_PERIOD`] has passed since it was last sent.
 fn resend_due(
     publisher: &zenoh::pubsub::Publisher<'static>,
-    newest: &mut Option<(Vec<u8>, Instant)>,
+    newest: &mut Option<(ZBytes, Instant)>,
 ) -> Result<usize> {
     match newest {
         Some((bytes, at)) if at.elapsed() >= RESEND_PERIOD => {

@@ -15,10 +15,22 @@ fn supervisor(args: &[&str]) -> (bool, String) {
 }
 
 #[test]
-fn zero_actors_is_refused() {
+fn zero_or_too_many_actors_is_refused() {
     let (ok, stderr) = supervisor(&["run", "--actors", "0", "--run-id", "cli-zero"]);
     assert!(!ok);
-    assert!(stderr.contains("--actors must be in 1..="), "{stderr}");
+    assert!(stderr.contains("--actors must be at least 1"), "{stderr}");
+    let args = [
+        "run",
+        "--actors",
+        "60",
+        "--remote-actors",
+        "10",
+        "--listen",
+        "tcp/127.0.0.1:1",
+    ];
+    let (ok, stderr) = supervisor(&[&args[..], &["--run-id", "cli-many"]].concat());
+    assert!(!ok);
+    assert!(stderr.contains("1..=64 (services.max_actors)"), "{stderr}");
 }
 
 #[test]
