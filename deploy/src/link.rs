@@ -117,7 +117,12 @@ pub fn run(
         let (learner_host, actors) = (endpoint.is_learner_host(), actors.clone());
         std::thread::Builder::new()
             .name("link-out".into())
-            .spawn(move || send_outgoing(&ns, &config, &session, learner_host, actors, &stopping))
+            .spawn(move || {
+                let sent = send_outgoing(&ns, &config, &session, learner_host, actors, &stopping);
+                // A failed sending side stops the process (its supervisor restarts it).
+                stopping.store(true, Ordering::Relaxed);
+                sent
+            })
             .context("starting the link's sending thread")?
     };
     tracing::info!(?endpoint, ?actors, "link up");
