@@ -60,14 +60,32 @@ pub fn run(
         spawn_link(&run_id, &["--listen", &endpoint])?,
         spawn_link(&run_id, &["--connect", &endpoint, "--domain", DOMAIN])?,
     ]);
+    let figures = measure(config, &main, &remote, seconds, rounds, weights_values);
+    // However the measurement ended: the bridges stopped, then no file of the bench left.
+    let stopped = links.stop();
+    drop(links);
+    services::remove_run_files_if_last(&main);
+    services::remove_run_files_if_last(&remote);
+    stopped?;
+    figures
+}
+
+/// The rounds of [`run`], with the bridges between `main` and `remote` up.
+fn measure(
+    config: &Config,
+    main: &RunNamespace,
+    remote: &RunNamespace,
+    seconds: f64,
+    rounds: u32,
+    weights_values: usize,
+) -> Result<Vec<LinkFigures>> {
     let duration = Duration::from_secs_f64(seconds);
     let mut figures = Vec::new();
     for round in 1..=rounds {
-        let local = transitions_per_s(config, &main, &main, duration, 2 * u64::from(round))?;
-        let bridged =
-            transitions_per_s(config, &remote, &main, duration, 2 * u64::from(round) + 1)?;
+        let local = transitions_per_s(config, main, main, duration, 2 * u64::from(round))?;
+        let bridged = transitions_per_s(config, remote, main, duration, 2 * u64::from(round) + 1)?;
         let (local_weights_ms, bridged_weights_ms) =
-            weights_latency(config, &main, &remote, duration, weights_values, round)?;
+            weights_latency(config, main, remote, duration, weights_values, round)?;
         let f = LinkFigures {
             local_transitions_per_s: local,
             bridged_transitions_per_s: bridged,
@@ -88,9 +106,6 @@ pub fn run(
         );
         figures.push(f);
     }
-    links.stop()?;
-    services::remove_run_files_if_last(&main);
-    services::remove_run_files_if_last(&remote);
     Ok(figures)
 }
 
