@@ -139,26 +139,45 @@ pub fn run(
     result.and(sent)
 }
 
-/// The Zenoh key of a run's service: its iceoryx2 name.
-fn key(ns: &RunNamespace, service: &str) -> String {
-    ns.service_name(service)
+/// A service the bridge carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Bridged {
+    /// `transitions/<actor>` of a remote actor (toward the learner's host).
+    Transitions(u32),
+    /// Toward the learner's host.
+    Episodes,
+    /// Toward the actors' hosts, as are the two statuses.
+    Weights,
+    ReplayStats,
+    LearnerStatus,
 }
 
-/// The names of the services that go toward the other side, from this side.
-fn outgoing_services(learner_host: bool, actors: Range<u32>) -> Vec<String> {
-    if learner_host {
-        [
-            services::WEIGHTS.name,
-            services::REPLAY_STATS.name,
-            services::LEARNER_STATUS.name,
-        ]
-        .map(str::to_string)
-        .to_vec()
-    } else {
-        actors
-            .map(|i| format!("{}/{i}", services::TRANSITIONS.name))
-            .chain([services::EPISODES.name.to_string()])
-            .collect()
+impl Bridged {
+    /// The services that go toward the other side, from this side.
+    fn outgoing(learner_host: bool, actors: Range<u32>) -> Vec<Bridged> {
+        if learner_host {
+            vec![
+                Bridged::Weights,
+                Bridged::ReplayStats,
+                Bridged::LearnerStatus,
+            ]
+        } else {
+            actors
+                .map(Bridged::Transitions)
+                .chain([Bridged::Episodes])
+                .collect()
+        }
+    }
+
+    /// The Zenoh key: the service's iceoryx2 name in the run.
+    fn key(self, ns: &RunNamespace) -> String {
+        ns.service_name(&match self {
+            Bridged::Transitions(i) => format!("{}/{i}", services::TRANSITIONS.name),
+            Bridged::Episodes => services::EPISODES.name.to_string(),
+            Bridged::Weights => services::WEIGHTS.name.to_string(),
+            Bridged::ReplayStats => services::REPLAY_STATS.name.to_string(),
+            Bridged::LearnerStatus => services::LEARNER_STATUS.name.to_string(),
+        })
     }
 }
 
@@ -261,53 +280,41 @@ fn send_outgoing(
     } else {
         CongestionControl::Block
     };
-    for name in outgoing_services(learner_host, actors) {
+    for service in Bridged::outgoing(learner_host, actors) {
         let publisher = session
-            .declare_publisher(key(ns, &name))
+            .declare_publisher(service.key(ns))
             .congestion_control(congestion)
             .wait()
-            .map_err(|e| anyhow!("declaring the Zenoh publisher of {name}: {e}"))?;
-        let subscribed = |e| anyhow!("subscribing to {name} to forward it: {e:?}");
-        let entry: Box<dyn Outgoing> = if name == services::WEIGHTS.name {
-            let subscriber = services::WEIGHTS
-                .open(&node, ns, config)?
-                .subscriber_builder()
-                .create()
-                .map_err(subscribed)?;
-            Box::new(OutgoingWeights {
-                subscriber,
+            .map_err(|e| anyhow!("declaring the Zenoh publisher of {service:?}: {e}"))?;
+        let subscribed = |e| anyhow!("subscribing to {service:?} to forward it: {e:?}");
+        // Toward the actors' hosts the newest value is sent again for late hosts.
+        let resend = learner_host;
+        let entry: Box<dyn Outgoing> = match service {
+            Bridged::Weights => Box::new(OutgoingWeights {
+                subscriber: services::WEIGHTS
+                    .open(&node, ns, config)?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(subscribed)?,
                 publisher,
                 newest: None,
-            })
-        } else if name == services::REPLAY_STATS.name {
-            outgoing_value(
-                services::REPLAY_STATS.open(&node, ns, config)?,
-                publisher,
-                true,
-            )
-            .map_err(subscribed)?
-        } else if name == services::LEARNER_STATUS.name {
-            outgoing_value(
-                services::LEARNER_STATUS.open(&node, ns, config)?,
-                publisher,
-                true,
-            )
-            .map_err(subscribed)?
-        } else if name == services::EPISODES.name {
-            outgoing_value(
-                services::EPISODES.open(&node, ns, config)?,
-                publisher,
-                false,
-            )
-            .map_err(subscribed)?
-        } else {
-            let actor = actor_of(&name).ok_or_else(|| anyhow!("not a bridged service: {name}"))?;
-            outgoing_value(
-                services::open_transitions(&node, ns, config, actor)?,
-                publisher,
-                false,
-            )
-            .map_err(subscribed)?
+            }),
+            Bridged::ReplayStats => {
+                let port = services::REPLAY_STATS.open(&node, ns, config)?;
+                outgoing_value(port, publisher, resend).map_err(subscribed)?
+            }
+            Bridged::LearnerStatus => {
+                let port = services::LEARNER_STATUS.open(&node, ns, config)?;
+                outgoing_value(port, publisher, resend).map_err(subscribed)?
+            }
+            Bridged::Episodes => {
+                let port = services::EPISODES.open(&node, ns, config)?;
+                outgoing_value(port, publisher, resend).map_err(subscribed)?
+            }
+            Bridged::Transitions(actor) => {
+                let port = services::open_transitions(&node, ns, config, actor)?;
+                outgoing_value(port, publisher, resend).map_err(subscribed)?
+            }
         };
         outgoing.push(entry);
     }
@@ -341,14 +348,6 @@ fn outgoing_value<T: Debug + ZeroCopySend + Pod>(
         newest: None,
         resend,
     }))
-}
-
-/// The actor id of `transitions/<i>`.
-fn actor_of(name: &str) -> Option<u32> {
-    name.strip_prefix(services::TRANSITIONS.name)?
-        .strip_prefix('/')?
-        .parse()
-        .ok()
 }
 
 /// One local service into which what arrives from the other host is published.
@@ -481,31 +480,32 @@ fn receive_incoming(
     let learner_host = endpoint.is_learner_host();
     let timeout = Duration::from_secs_f64(config.services.send_timeout).min(STOP_TIMEOUT);
     let mut routes: HashMap<String, Route> = HashMap::new();
-    for name in outgoing_services(!learner_host, actors.clone()) {
-        let actor = actor_of(&name);
-        let entry: Box<dyn Incoming> = if name == services::WEIGHTS.name {
-            Box::new(IncomingWeights {
+    for service in Bridged::outgoing(!learner_host, actors.clone()) {
+        let entry: Box<dyn Incoming> = match service {
+            Bridged::Weights => Box::new(IncomingWeights {
                 service: services::WEIGHTS.open(node, ns, config)?,
                 publisher: None,
                 len: 0,
-            })
-        } else if name == services::REPLAY_STATS.name {
-            incoming_value(services::REPLAY_STATS.open(node, ns, config)?)?
-        } else if name == services::LEARNER_STATUS.name {
-            incoming_value(services::LEARNER_STATUS.open(node, ns, config)?)?
-        } else if name == services::EPISODES.name {
-            incoming_value(services::EPISODES.open(node, ns, config)?)?
-        } else if let Some(actor) = actor {
-            let service = services::open_transitions(node, ns, config, actor)?;
-            Box::new(services::transitions_publisher(
-                &service,
-                stopping.clone(),
-                timeout,
-            )?)
-        } else {
-            return Err(anyhow!("not a bridged service: {name}"));
+            }),
+            Bridged::ReplayStats => incoming_value(services::REPLAY_STATS.open(node, ns, config)?)?,
+            Bridged::LearnerStatus => {
+                incoming_value(services::LEARNER_STATUS.open(node, ns, config)?)?
+            }
+            Bridged::Episodes => incoming_value(services::EPISODES.open(node, ns, config)?)?,
+            Bridged::Transitions(actor) => {
+                let port = services::open_transitions(node, ns, config, actor)?;
+                Box::new(services::transitions_publisher(
+                    &port,
+                    stopping.clone(),
+                    timeout,
+                )?)
+            }
         };
-        routes.insert(key(ns, &name), Route { actor, entry });
+        let actor = match service {
+            Bridged::Transitions(actor) => Some(actor),
+            _ => None,
+        };
+        routes.insert(service.key(ns), Route { actor, entry });
     }
     let (inbox, arrivals): (SyncSender<Sample>, Receiver<Sample>) = sync_channel(INBOX);
     let _subscribers = routes
@@ -593,14 +593,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn each_side_sends_what_the_other_receives() {
-        let to_learner = outgoing_services(false, 2..4);
-        assert_eq!(to_learner, ["transitions/2", "transitions/3", "episodes"]);
-        assert_eq!(actor_of("transitions/3"), Some(3));
-        assert_eq!(actor_of("episodes"), None);
-        let to_actors = outgoing_services(true, 2..4);
-        assert!(to_actors.contains(&"weights".to_string()));
-        assert!(!to_actors.iter().any(|s| s == "sample" || s == "priorities"));
+    fn each_side_sends_what_the_other_receives() -> Result<()> {
+        let to_learner = Bridged::outgoing(false, 2..4);
+        assert_eq!(
+            to_learner,
+            [
+                Bridged::Transitions(2),
+                Bridged::Transitions(3),
+                Bridged::Episodes
+            ]
+        );
+        let ns = RunNamespace::new("keys")?;
+        assert_eq!(
+            Bridged::Transitions(3).key(&ns),
+            "throng/keys/transitions/3"
+        );
+        assert_eq!(Bridged::Weights.key(&ns), "throng/keys/weights");
+        let to_actors = Bridged::outgoing(true, 2..4);
+        assert!(to_actors.contains(&Bridged::Weights));
+        assert!(to_actors.iter().all(|s| !to_learner.contains(s)));
+        Ok(())
     }
 
     #[test]

@@ -17,9 +17,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow};
 use throng_shared::config::Config;
 use throng_shared::services::{self, RunNamespace};
-use throng_shared::wire::{
-    LAYOUT_VERSION, TRANSITIONS_PER_BATCH, Transition, TransitionBatch, WeightsHeader,
-};
+use throng_shared::wire::{TRANSITIONS_PER_BATCH, TransitionBatch, WeightsHeader};
 
 /// The remote side's domain.
 const DOMAIN: &str = "bench";
@@ -239,21 +237,11 @@ fn send_batches(
     let service = services::open_transitions(&node, ns, config, actor)?;
     let publisher =
         services::transitions_publisher(&service, stopping.clone(), Duration::from_millis(200))?;
-    let mut batch = Box::new(TransitionBatch {
-        layout_version: LAYOUT_VERSION,
-        actor_id: actor,
-        incarnation,
-        sequence: 0,
-        sent_before: 0,
-        policy_version: 1,
-        round: 0,
-        len: TRANSITIONS_PER_BATCH as u32,
-        flags: 0,
-        transitions: [Transition {
-            reward: 1.0,
-            ..Transition::ZERO
-        }; TRANSITIONS_PER_BATCH],
-    });
+    let mut batch = TransitionBatch::empty(actor, incarnation);
+    batch.len = TRANSITIONS_PER_BATCH as u32;
+    for t in &mut batch.transitions {
+        t.reward = 1.0;
+    }
     while !stopping.load(Ordering::Relaxed) {
         let mut sample = publisher.loan_uninit().context("loaning a batch")?;
         sample.payload_mut().write(*batch);

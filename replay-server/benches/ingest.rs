@@ -16,7 +16,7 @@ use throng_replay::synthetic::SyntheticStream;
 use throng_shared::config::Config;
 use throng_shared::run::RunDir;
 use throng_shared::services::{self, RunNamespace};
-use throng_shared::wire::{LAYOUT_VERSION, TRANSITIONS_PER_BATCH, Transition, TransitionBatch};
+use throng_shared::wire::{TRANSITIONS_PER_BATCH, TransitionBatch};
 
 const BATCHES_PER_ACTOR: u64 = 40_000;
 
@@ -40,18 +40,10 @@ fn write_batch(batch: &mut TransitionBatch, streams: &mut [SyntheticStream], seq
 
 /// An empty batch of `actor` in its life `incarnation`.
 fn empty_batch(actor: u32, incarnation: u64) -> Box<TransitionBatch> {
-    Box::new(TransitionBatch {
-        layout_version: LAYOUT_VERSION,
-        actor_id: actor,
-        incarnation,
-        sequence: 0,
-        sent_before: 0,
-        policy_version: 1,
-        round: 0,
-        len: TRANSITIONS_PER_BATCH as u32,
-        flags: 0,
-        transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
-    })
+    let mut batch = TransitionBatch::empty(actor, incarnation);
+    batch.policy_version = 1;
+    batch.len = TRANSITIONS_PER_BATCH as u32;
+    batch
 }
 
 /// The 4 environment streams of `actor` in its life `incarnation`.

@@ -129,6 +129,25 @@ pub struct TransitionBatch {
     pub transitions: [Transition; TRANSITIONS_PER_BATCH],
 }
 
+impl TransitionBatch {
+    /// A batch of `actor_id` in its life `incarnation` holding nothing yet (sequence 0, policy
+    /// version 0, every transition zero), boxed: it is 140 KB.
+    pub fn empty(actor_id: u32, incarnation: u64) -> Box<TransitionBatch> {
+        Box::new(TransitionBatch {
+            layout_version: LAYOUT_VERSION,
+            actor_id,
+            incarnation,
+            sequence: 0,
+            sent_before: 0,
+            policy_version: 0,
+            round: 0,
+            len: 0,
+            flags: 0,
+            transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
+        })
+    }
+}
+
 /// The user header of a `weights` message, whose payload is the flat `[f32]` parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]

@@ -193,6 +193,18 @@ impl Proc {
         }
     }
 
+    /// Ctrl-C: SIGINT, then up to 120 s for the exit, which must be a success.
+    pub fn interrupt(&mut self) {
+        self.signal(libc::SIGINT);
+        let status = self.wait(Duration::from_secs(120));
+        assert!(
+            status.success(),
+            "{} failed: {status}\n{}",
+            self.log.display(),
+            self.log_text()
+        );
+    }
+
     /// Its log so far.
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()

@@ -5,22 +5,12 @@ use std::time::Duration;
 
 use throng_shared::run::{ActorReport, ReplayReport, Role};
 use throng_shared::services::{self, RunNamespace};
-use throng_tests::{Proc, SMALL, TestRun, wait_until};
+use throng_tests::{SMALL, TestRun, wait_until};
 
 /// A TCP port on 127.0.0.1 that nothing listens at (the kernel's choice).
 fn free_port() -> u16 {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("binding 127.0.0.1:0");
     listener.local_addr().expect("a bound address").port()
-}
-
-fn stop(proc: &mut Proc, what: &str) {
-    proc.signal(libc::SIGINT);
-    let status = proc.wait(Duration::from_secs(120));
-    assert!(
-        status.success(),
-        "{what} failed: {status}\n{}",
-        proc.log_text()
-    );
 }
 
 #[test]
@@ -67,9 +57,9 @@ fn remote_actors_deliver_every_transition_through_the_bridge() {
         remote.log_text()
     );
     // The actors' host stops first (its bridge carries its last batches), then the learner's.
-    stop(&mut remote, "the actor host's supervisor");
+    remote.interrupt();
     std::thread::sleep(Duration::from_secs(1));
-    stop(&mut learner_host, "the learner host's supervisor");
+    learner_host.interrupt();
 
     let local_sent = main.transitions_sent(1);
     let remote_reports: Vec<ActorReport> =

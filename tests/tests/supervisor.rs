@@ -43,13 +43,7 @@ fn kill9(pid: u64) {
 }
 
 fn stop(run: &TestRun, mut sup: Proc) {
-    sup.signal(libc::SIGINT);
-    let status = sup.wait(Duration::from_secs(120));
-    assert!(
-        status.success(),
-        "supervisor failed: {status}\n{}",
-        sup.log_text()
-    );
+    sup.interrupt();
     assert!(
         run.shm_files().is_empty(),
         "left in /dev/shm: {:?}",

@@ -38,8 +38,8 @@ use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
 use throng_shared::weights;
 use throng_shared::wire::{
-    ACTION_DIM, END_OF_ROUND, EpisodeStats, LAYOUT_VERSION, MAX_PRIORITY, NO_ACTION_INDEX,
-    NO_PRIORITY, Transition, TransitionBatch, WeightsHeader,
+    ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Transition,
+    TransitionBatch, WeightsHeader,
 };
 
 /// What the actor chose for one environment's step.
@@ -405,19 +405,7 @@ impl Actor {
             .publisher_builder()
             .create()
             .context("publishing episodes")?;
-        let mut staging: Box<TransitionBatch> = Box::new(TransitionBatch {
-            layout_version: LAYOUT_VERSION,
-            actor_id: self.identity.actor_id,
-            incarnation: self.identity.incarnation,
-            sequence: 0,
-            sent_before: 0,
-            policy_version: 0,
-            round: 0,
-            len: 0,
-            flags: 0,
-            transitions: [Transition::ZERO; throng_shared::wire::TRANSITIONS_PER_BATCH],
-        });
-        staging.len = 0;
+        let staging = TransitionBatch::empty(self.identity.actor_id, self.identity.incarnation);
         let counter_path = self
             .run_dir
             .sent_counter_file(self.identity.actor_id, std::process::id());
