@@ -55,7 +55,7 @@ enum Command {
         #[arg(required = true)]
         runs: Vec<PathBuf>,
     },
-    /// Time one update of the configured network (DQN and DDPG) on a synthetic batch.
+    /// Time one update of the configured network (DQN, DDPG and TD3) on a synthetic batch.
     Bench {
         #[command(flatten)]
         config: ConfigFiles,

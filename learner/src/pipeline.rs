@@ -15,10 +15,16 @@ use anyhow::{Context, Result, bail};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
 
 use crate::batch::{DeviceBatch, HostBatch};
+use throng_shared::backoff::Backoff;
 use throng_shared::config::Config;
 use throng_shared::network::device;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::{SampleRequest, SampleStatus};
+
+/// The polls for a sample response: a live server answers within its idle sleep (at most 1 ms),
+/// so 20 µs doubling to 400 µs takes an answer soon after it comes without waking this thread
+/// every 20 µs meanwhile (see `throng_shared::backoff`).
+const RESPONSE_POLL: Backoff = Backoff::new(Duration::from_micros(20), Duration::from_micros(400));
 
 /// What the pipeline hands over.
 pub enum Delivery {
@@ -160,6 +166,7 @@ fn fetch_loop(
             let pending = client
                 .send_copy(request)
                 .context("sending a sample request")?;
+            let mut poll = RESPONSE_POLL;
             let response = loop {
                 if let Some(r) = pending.receive().context("receiving a sample response")? {
                     break Some(r);
@@ -174,7 +181,7 @@ fn fetch_loop(
                 {
                     break None;
                 }
-                std::thread::sleep(Duration::from_micros(20));
+                poll.sleep();
             };
             let Some(response) = response else {
                 std::thread::sleep(Duration::from_millis(20));

@@ -11,7 +11,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use throng_replay::ReplayServer;
-use throng_replay::server::IDLE_SLEEP;
+use throng_replay::server::IDLE;
 use throng_replay::synthetic::SyntheticStream;
 use throng_shared::config::Config;
 use throng_shared::run::RunDir;
@@ -124,12 +124,14 @@ fn main() {
     let received = |server: &ReplayServer| server.stats().received - before.received;
     let mut start = None;
     let deadline = Instant::now() + Duration::from_secs(300);
+    let mut idle = IDLE;
     while received(&server) < expected && Instant::now() < deadline {
         // The server's own turn: every actor in turn, then a sleep when all were empty.
         if server.ingest(&subscribers).expect("ingest") {
             start.get_or_insert_with(Instant::now);
+            idle.reset();
         } else {
-            std::thread::sleep(IDLE_SLEEP);
+            idle.sleep();
         }
     }
     let elapsed = start.map_or(0.0, |s| s.elapsed().as_secs_f64());

@@ -19,6 +19,7 @@ use crate::rate_limiter::RateLimiter;
 use crate::snapshot::{self, SnapshotState, SnapshotWriter};
 use crate::table::{Sampled, Table};
 use crate::validate::Validator;
+use throng_shared::backoff::Backoff;
 use throng_shared::config::Config;
 use throng_shared::run::{Role, RunDir};
 use throng_shared::seed::{Stream, derive};
@@ -30,8 +31,12 @@ use throng_shared::wire::{
 
 /// Batches ingested per turn of the loop at most, so that sample requests are answered often.
 const BATCHES_PER_TURN: usize = 64;
-/// How long the service loop sleeps when a turn found nothing to do.
-pub const IDLE_SLEEP: Duration = Duration::from_micros(100);
+/// How long the service loop sleeps when a turn found nothing to do: 100 µs after a turn with
+/// work, doubling to 1 ms while there is none. A training run's server is idle most of the time
+/// (a few hundred messages a second); a fixed 100 µs woke it ~3,000 times a second, each time
+/// preempting a learner thread (see `throng_shared::backoff`). A request that arrives while it
+/// sleeps waits at most 1 ms, hidden behind the learner's prefetched batches.
+pub const IDLE: Backoff = Backoff::new(Duration::from_micros(100), Duration::from_millis(1));
 /// Priority updates between two runs of the sum tree's drift guard.
 const DRIFT_CHECK_EVERY: u64 = 1 << 20;
 
@@ -369,6 +374,7 @@ impl ReplayServer {
         let mut last_stats = Instant::now();
         let mut last_log = Instant::now();
         let mut turn = Instant::now();
+        let mut idle = IDLE;
         loop {
             if node.wait(Duration::ZERO).is_err() {
                 break;
@@ -406,8 +412,10 @@ impl ReplayServer {
                 writer.start(self.snapshot_state());
             }
             worked |= writer.poll();
-            if !worked {
-                std::thread::sleep(IDLE_SLEEP);
+            if worked {
+                idle.reset();
+            } else {
+                idle.sleep();
             }
         }
         // Whatever is still buffered is taken in before the final snapshot, so that nothing the

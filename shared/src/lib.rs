@@ -10,11 +10,13 @@
 //! - [`weights`]: a network's parameters as a flat `[f32]` with layout id and checksum.
 //! - [`seed`]: seed derivation from the run seed and the [`Rng`] every process uses.
 //! - [`checksum`]: the checksum of weights, checkpoints and snapshots.
+//! - [`backoff`]: the sleeps of every poll loop, short at first and doubling while idle.
 //! - [`run`]: the files a run leaves (roles, reports, metrics records, checkpoint layout),
 //!   and crash-safe writes.
 //! - [`plot`]: the font every picture uses; [`logging`]: the log set-up of every binary.
 #![deny(missing_docs)]
 
+pub mod backoff;
 pub mod checksum;
 pub mod config;
 pub mod logging;

@@ -21,6 +21,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::{self, PublishSubscribeOpenOrCreateError};
 use iceoryx2::service::port_factory::request_response;
 
+use crate::backoff::Backoff;
 use crate::config::{Config, ServicesConfig};
 use crate::wire::{
     EpisodeStats, EvaluationResult, LearnerStatus, PriorityUpdate, ReplayStats, SampleRequest,
@@ -477,8 +478,11 @@ pub fn open_sample(
 
 /// Retries of a blocked transitions send that only yield before each retry sleeps.
 const BACKPRESSURE_YIELDS: u64 = 16;
-/// The sleep before each later retry.
-const BACKPRESSURE_SLEEP: std::time::Duration = std::time::Duration::from_micros(100);
+/// The sleeps before the later retries: 100 µs, doubling to 1 ms.
+const BACKPRESSURE_SLEEP: Backoff = Backoff::new(
+    std::time::Duration::from_micros(100),
+    std::time::Duration::from_millis(1),
+);
 
 /// The publisher side of `transitions`: blocks (back-pressure) rather than dropping, except
 /// once the process is stopping: then a send that has waited `timeout` for buffer space gives
@@ -505,9 +509,12 @@ pub fn transitions_publisher(
             // iceoryx2 yields between retries, thousands of times before it sleeps: on a
             // machine with fewer cores than processes that spinning takes the CPU from the
             // replay server that would make room. A blocked actor sleeps instead (the buffer
-            // holds many batches, so a wake-up 100 µs late costs the server nothing).
-            if info.retries >= BACKPRESSURE_YIELDS {
-                std::thread::sleep(BACKPRESSURE_SLEEP);
+            // holds many batches, so a wake-up late costs the server nothing), longer the
+            // longer it is held back: an actor the rate limiter holds waits for the learner,
+            // whose compute threads each wake-up would preempt (see `backoff`).
+            if let Some(beyond) = info.retries.checked_sub(BACKPRESSURE_YIELDS) {
+                let empty_polls = u32::try_from(beyond).unwrap_or(u32::MAX);
+                std::thread::sleep(BACKPRESSURE_SLEEP.delay(empty_polls));
             }
             BackpressureAction::Retry
         })
