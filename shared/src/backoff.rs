@@ -4,10 +4,10 @@
 //! A fixed short sleep makes a waiting process wake thousands of times a second, and on a
 //! machine with no spare core each wake-up preempts one of the learner's two compute threads
 //! while the other waits for it at the end of its half-batch: `learner bench` beside three
-//! processes that each sleep 100 µs and work 20 µs took 69 % longer per update, beside three
-//! that sleep 1 ms and work 110 µs (the same CPU share) 13 % (BENCHMARKS.md, "In a real run").
-//! A [`Backoff`] starts short, so that work arriving in a burst is taken at once, and doubles its
-//! sleep up to a cap while nothing arrives.
+//! processes that each sleep 100 µs and work 20 µs took 68 % longer per update, beside three
+//! that sleep 1 ms and work 110 µs (the same CPU share) 13 % (BENCHMARKS.md, "Where a real
+//! run's time goes: wake-ups"). A [`Backoff`] starts short, so that work arriving in a burst is
+//! taken at once, and doubles its sleep up to a cap while nothing arrives.
 
 use std::time::Duration;
 
