@@ -100,6 +100,32 @@ pub fn evaluate(
         .collect()
 }
 
+/// An evaluation episode that did not reach the goal: what `actor render --seed` needs to draw
+/// it again.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Failure {
+    /// Its index among the evaluation's episodes.
+    pub episode: usize,
+    /// Its episode seed ([`episode_seed`]).
+    pub seed: u64,
+    /// How it ended.
+    pub outcome: Outcome,
+}
+
+/// The episodes of `results` (evaluated with `seed`, in episode order) that did not succeed.
+pub fn failures(results: &[EpisodeResult], seed: u64) -> Vec<Failure> {
+    results
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.outcome != Outcome::Success)
+        .map(|(i, r)| Failure {
+            episode: i,
+            seed: episode_seed(seed, i),
+            outcome: r.outcome,
+        })
+        .collect()
+}
+
 /// Summarises `results`.
 pub fn summarize(
     results: &[EpisodeResult],
@@ -243,6 +269,32 @@ mod tests {
             text.contains("success rate") && text.contains("struck from behind"),
             "{text}"
         );
+    }
+
+    #[test]
+    fn each_failure_names_the_seed_that_replays_it() {
+        // A time limit near the Social Force robot's time to goal: some episodes end in time,
+        // some do not.
+        let config = Config::from_toml(
+            "[scenario]\npedestrians = 6\n[episode]\nmax_time = 16.0\n",
+            "t",
+        )
+        .unwrap();
+        let make = || Policy::SocialForce(SocialForceRobot::new(&config));
+        let results = evaluate(&config, &make, 16, 9, 2, &|| {});
+        let failed = failures(&results, 9);
+        let unsuccessful = results.iter().filter(|r| r.outcome != Outcome::Success);
+        assert_eq!(failed.len(), unsuccessful.count());
+        assert!(
+            !failed.is_empty() && failed.len() < results.len(),
+            "{failed:?}"
+        );
+        let mut env = Env::new(&config);
+        for f in &failed {
+            let again = run_episode(&mut env, &mut make(), f.seed);
+            assert_eq!(again, results[f.episode]);
+            assert_eq!(again.outcome, f.outcome);
+        }
     }
 
     #[test]

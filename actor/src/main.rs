@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use throng_actor::evaluation::{evaluate, summarize};
+use throng_actor::evaluation::{evaluate, failures, summarize};
 use throng_actor::policy::{OrcaRobot, Policy, SocialForceRobot, load_learned};
 use throng_actor::process::actor::check_identity;
 use throng_actor::process::evaluator;
@@ -299,10 +299,24 @@ fn run(cli: Cli) -> Result<()> {
             let results = evaluate(&config, &*make, episodes, seed, threads, &|| bar.inc(1));
             bar.finish_and_clear();
             let summary = summarize(&results, &policy, &config, seed);
+            let failures = failures(&results, seed);
             if json {
-                println!("{}", serde_json::to_string_pretty(&summary)?);
+                let mut value = serde_json::to_value(&summary)?;
+                value["failures"] = serde_json::to_value(&failures)?;
+                println!("{}", serde_json::to_string_pretty(&value)?);
             } else {
                 print!("{}", summary.table());
+                if !failures.is_empty() {
+                    println!(
+                        "Not reached (draw one with `actor render --seed SEED`, same options):"
+                    );
+                    for f in &failures {
+                        println!(
+                            "  episode {:>4}  seed {:>20}  {:?}",
+                            f.episode, f.seed, f.outcome
+                        );
+                    }
+                }
             }
         }
         Command::Render {

@@ -1,5 +1,5 @@
 //! Checkpoints: `checkpoints/<updates>/` holds every part of the learner (networks, target
-//! networks, optimiser states as burnpack bytes, counters and generator states as JSON, the
+//! networks as burnpack bytes, optimiser states, counters and generator states as JSON, the
 //! resolved configuration, the acting policy as a policy file and as safetensors), a MANIFEST
 //! with each file's length and checksum, and a DONE marker holding the MANIFEST's checksum,
 //! written last. A directory without DONE, or with any file that fails its checksum, is skipped
@@ -8,8 +8,9 @@
 use std::path::{Path, PathBuf};
 
 use burn::module::Module;
-use burn::optim::ModuleOptimizer;
 use burn::tensor::Bytes;
+
+use crate::optim::Adam;
 use serde::{Deserialize, Serialize};
 use throng_shared::checksum::checksum;
 use throng_shared::run::checkpoint::{DONE, MANIFEST, checkpoint_dirs, dir_name, is_complete};
@@ -44,9 +45,10 @@ pub enum CheckpointError {
     },
 }
 
-/// The checkpoint format DONE names. 2: XXH3 checksums (1 had a hand-written checksum and a
+/// The checkpoint format DONE names. 3: Adam's state in throng's own layout ([`Adam::to_bytes`];
+/// 2 held burn's optimiser records). 2: XXH3 checksums (1 had a hand-written checksum and a
 /// DONE of the checksum alone).
-const FORMAT: u32 = 2;
+const FORMAT: u32 = 3;
 
 /// One file of the checkpoint, as the MANIFEST lists it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -114,21 +116,9 @@ impl CheckpointWriter {
         self.bytes(name, &bytes)
     }
 
-    /// Adds an optimiser's state (burnpack).
-    pub fn optimizer(
-        &mut self,
-        name: &str,
-        optimizer: &ModuleOptimizer,
-    ) -> Result<(), CheckpointError> {
-        let record = |message: String| CheckpointError::Record {
-            path: self.dir.join(name),
-            message,
-        };
-        let bytes = optimizer
-            .into_bytes()
-            .map_err(|e| record(format!("{e:?}")))?;
-        let bytes = sorted_burnpack(bytes).map_err(|e| record(format!("{e:?}")))?;
-        self.bytes(name, &bytes)
+    /// Adds an optimiser's state.
+    pub fn optimizer(&mut self, name: &str, optimizer: &Adam) -> Result<(), CheckpointError> {
+        self.bytes(name, &optimizer.to_bytes())
     }
 
     /// Adds a JSON document.
@@ -285,17 +275,20 @@ impl CheckpointReader {
         })
     }
 
-    /// `optimizer` with the state of file `name`.
-    pub fn optimizer(
+    /// `optimizer` given the state of file `name`, which steps `module`.
+    pub fn optimizer<M: Module>(
         &self,
         name: &str,
-        optimizer: ModuleOptimizer,
-    ) -> Result<ModuleOptimizer, CheckpointError> {
-        let path = self.dir.join(name);
-        let bytes = Bytes::from_bytes_vec(self.bytes(name)?);
-        decode(&path, move || {
-            optimizer.from_bytes(bytes).map_err(|e| format!("{e:?}"))
-        })
+        optimizer: &mut Adam,
+        module: &M,
+    ) -> Result<(), CheckpointError> {
+        let bytes = self.bytes(name)?;
+        optimizer
+            .restore(&bytes, module)
+            .map_err(|message| CheckpointError::Record {
+                path: self.dir.join(name),
+                message,
+            })
     }
 
     /// The JSON document `name`.
@@ -325,25 +318,6 @@ pub fn prune(root: &Path, keep: usize) {
             tracing::warn!("cannot remove old checkpoint {}: {e}", dir.display());
         }
     }
-}
-
-/// burn writes an optimiser's tensors in hash-map order, so two equal states give different
-/// bytes; rewritten sorted by name, the file is a function of the state alone (lockstep runs
-/// compare checkpoints byte for byte). Loading does not depend on the order.
-fn sorted_burnpack(bytes: Bytes) -> Result<Bytes, burn_pack::Error> {
-    let reader = burn_pack::Reader::from_bytes(bytes)?;
-    let scalars = reader.scalars().clone();
-    let metadata = reader.metadata().clone();
-    let mut tensors = reader.into_tensors()?;
-    tensors.sort_by(|a, b| a.name.cmp(&b.name));
-    let mut writer = burn_pack::Writer::new(tensors);
-    for (key, value) in &scalars {
-        writer = writer.with_scalar(key, *value);
-    }
-    for (key, value) in &metadata {
-        writer = writer.with_metadata(key, value);
-    }
-    writer.into_bytes()
 }
 
 #[cfg(test)]

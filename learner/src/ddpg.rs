@@ -19,13 +19,12 @@
 //!
 //! The critic and actor steps are shared with TD3 (`td3.rs`).
 
-use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::dqn::UpdateOutput;
-use crate::optim::{adam, clip_global_norm, gradients_by_halves, map_halves, soft_update};
+use crate::optim::{Adam, gradients_by_halves, map_halves, soft_update};
 use throng_shared::config::{Config, DdpgConfig};
 use throng_shared::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -55,13 +54,12 @@ pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetw
 /// two halves at once ([`gradients_by_halves`]).
 pub fn critic_step(
     critic: CriticNetwork,
-    optimizer: &mut ModuleOptimizer,
-    config: &DdpgConfig,
+    optimizer: &mut Adam,
     batch: &DeviceBatch,
     y: Tensor<2>,
 ) -> (CriticNetwork, UpdateOutput) {
     let n = batch.len() as f64;
-    let (mut grads, loss, halves) = gradients_by_halves(&critic, batch, |critic, half, start| {
+    let (grads, loss, halves) = gradients_by_halves(&critic, batch, |critic, half, start| {
         let q = critic.forward(half.scans.clone(), half.state.clone(), half.action.clone());
         let td = y.clone().narrow(0, start, half.len()) - q.clone();
         let loss = (td.clone().square() * half.weight.clone())
@@ -69,8 +67,7 @@ pub fn critic_step(
             .div_scalar(n);
         (loss, (q.detach(), td.detach()))
     });
-    let grad_norm = clip_global_norm(&critic, &mut grads, config.grad_clip_norm);
-    let critic = optimizer.step(config.critic_learning_rate, critic, grads);
+    let (critic, grad_norm) = optimizer.step(critic, grads);
     let step = UpdateOutput::from_halves(loss, grad_norm, halves);
     (critic, step)
 }
@@ -80,20 +77,28 @@ pub fn critic_step(
 /// without computing its own gradients.
 pub fn actor_step(
     actor: PolicyNetwork,
-    optimizer: &mut ModuleOptimizer,
-    config: &DdpgConfig,
+    optimizer: &mut Adam,
     critic: &CriticNetwork,
     batch: &DeviceBatch,
 ) -> PolicyNetwork {
     let critic = critic.valid();
     let n = batch.len() as f64;
-    let (mut grads, _, _) = gradients_by_halves(&actor, batch, |actor, half, _| {
+    let (grads, _, _) = gradients_by_halves(&actor, batch, |actor, half, _| {
         let action = actor.forward(half.scans.clone(), half.state.clone());
         let q = critic.forward(half.scans.clone(), half.state.clone(), action);
         (q.sum().div_scalar(-n), ())
     });
-    clip_global_norm(&actor, &mut grads, config.grad_clip_norm);
-    optimizer.step(config.actor_learning_rate, actor, grads)
+    optimizer.step(actor, grads).0
+}
+
+/// The critic's optimiser.
+pub fn critic_adam(config: &DdpgConfig) -> Adam {
+    Adam::new(config.critic_learning_rate, config.grad_clip_norm)
+}
+
+/// The actor's optimiser.
+pub fn actor_adam(config: &DdpgConfig) -> Adam {
+    Adam::new(config.actor_learning_rate, config.grad_clip_norm)
 }
 
 /// The DDPG agent.
@@ -103,8 +108,8 @@ pub struct Ddpg {
     critic: CriticNetwork,
     actor_target: PolicyNetwork,
     critic_target: CriticNetwork,
-    actor_optimizer: ModuleOptimizer,
-    critic_optimizer: ModuleOptimizer,
+    actor_optimizer: Adam,
+    critic_optimizer: Adam,
     updates: u64,
 }
 
@@ -119,8 +124,8 @@ impl Ddpg {
             critic_target: critic.valid(),
             actor,
             critic,
-            actor_optimizer: adam(),
-            critic_optimizer: adam(),
+            actor_optimizer: actor_adam(&config.ddpg),
+            critic_optimizer: critic_adam(&config.ddpg),
             updates: 0,
         }
     }
@@ -147,15 +152,13 @@ impl Ddpg {
         });
 
         // 3. Critic step.
-        let (critic, step) =
-            critic_step(self.critic.clone(), &mut self.critic_optimizer, c, batch, y);
+        let (critic, step) = critic_step(self.critic.clone(), &mut self.critic_optimizer, batch, y);
         self.critic = critic;
 
         // 4. Actor step.
         self.actor = actor_step(
             self.actor.clone(),
             &mut self.actor_optimizer,
-            c,
             &self.critic,
             batch,
         );
@@ -185,8 +188,8 @@ impl Ddpg {
         w.module("critic.bpk", &self.critic)?;
         w.module("actor_target.bpk", &self.actor_target)?;
         w.module("critic_target.bpk", &self.critic_target)?;
-        w.optimizer("actor_adam.bpk", &self.actor_optimizer)?;
-        w.optimizer("critic_adam.bpk", &self.critic_optimizer)
+        w.optimizer("actor_adam.state", &self.actor_optimizer)?;
+        w.optimizer("critic_adam.state", &self.critic_optimizer)
     }
 
     /// Restores the agent's parts from a checkpoint taken after `updates` updates.
@@ -195,8 +198,12 @@ impl Ddpg {
         self.critic = r.module("critic.bpk", self.critic.clone())?;
         self.actor_target = r.module("actor_target.bpk", self.actor_target.clone())?;
         self.critic_target = r.module("critic_target.bpk", self.critic_target.clone())?;
-        self.actor_optimizer = r.optimizer("actor_adam.bpk", adam())?;
-        self.critic_optimizer = r.optimizer("critic_adam.bpk", adam())?;
+        r.optimizer("actor_adam.state", &mut self.actor_optimizer, &self.actor)?;
+        r.optimizer(
+            "critic_adam.state",
+            &mut self.critic_optimizer,
+            &self.critic,
+        )?;
         self.updates = updates;
         Ok(())
     }
@@ -323,15 +330,14 @@ pub(crate) mod tests {
         let before = flatten(&critic.valid());
         let batch = tiny_batch(&config, 16, 0.0, 6);
         let y = batch.reward.clone();
-        let (critic, step) = critic_step(critic, &mut adam(), &config.ddpg, &batch, y);
+        let (critic, step) = critic_step(critic, &mut critic_adam(&config.ddpg), &batch, y);
         assert_eq!(step.loss, 0.0);
         assert_eq!(flatten(&critic.valid()), before);
         // and weight 1 moves it.
         let batch = tiny_batch(&config, 16, 1.0, 6);
         let (critic, _) = critic_step(
             critic,
-            &mut adam(),
-            &config.ddpg,
+            &mut critic_adam(&config.ddpg),
             &batch,
             batch.reward.clone(),
         );
@@ -361,7 +367,7 @@ pub(crate) mod tests {
             .sum::<f32>()
             / 4.0;
         let y = Tensor::<2>::from_data(TensorData::new(y.to_vec(), [4, 1]), &device);
-        let (_, step) = critic_step(critic, &mut adam(), &config.ddpg, &batch, y);
+        let (_, step) = critic_step(critic, &mut critic_adam(&config.ddpg), &batch, y);
         assert!(
             (step.loss - expected).abs() < 1e-5,
             "{} vs {expected}",

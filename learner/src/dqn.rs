@@ -15,12 +15,11 @@
 //! 3. Adam instead of RMSProp, and the gradient clipped by its global norm.
 //! 4. Optional dueling heads (Wang 2016), inside the network.
 
-use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::optim::{adam, clip_global_norm, gradients_by_halves, huber};
+use crate::optim::{Adam, gradients_by_halves, huber};
 use throng_shared::config::{Config, DqnConfig};
 use throng_shared::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -76,7 +75,7 @@ pub struct Dqn {
     config: DqnConfig,
     online: QNetwork,
     target: QNetwork,
-    optimizer: ModuleOptimizer,
+    optimizer: Adam,
     updates: u64,
 }
 
@@ -89,7 +88,7 @@ impl Dqn {
             config: config.dqn.clone(),
             target: online.valid(),
             online,
-            optimizer: adam(),
+            optimizer: Adam::new(config.dqn.learning_rate, config.dqn.grad_clip_norm),
             updates: 0,
         }
     }
@@ -106,36 +105,33 @@ impl Dqn {
         let target = &self.target;
         let online_next = c.double.then(|| self.online.valid());
         let n = batch.len() as f64;
-        let (mut grads, loss, halves) =
-            gradients_by_halves(&self.online, batch, |online, half, _| {
-                // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
-                let next_q_target =
-                    target.forward(half.next_scans.clone(), half.next_state.clone());
-                let next_q_online = online_next
-                    .as_ref()
-                    .map(|online| online.forward(half.next_scans.clone(), half.next_state.clone()));
-                let y = td_target(
-                    half.reward.clone(),
-                    half.discount.clone(),
-                    next_q_target,
-                    next_q_online,
-                );
+        let (grads, loss, halves) = gradients_by_halves(&self.online, batch, |online, half, _| {
+            // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
+            let next_q_target = target.forward(half.next_scans.clone(), half.next_state.clone());
+            let next_q_online = online_next
+                .as_ref()
+                .map(|online| online.forward(half.next_scans.clone(), half.next_state.clone()));
+            let y = td_target(
+                half.reward.clone(),
+                half.discount.clone(),
+                next_q_target,
+                next_q_online,
+            );
 
-                // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a) (this half's
-                //    share of the batch mean).
-                let q = online
-                    .forward(half.scans.clone(), half.state.clone())
-                    .gather(1, half.action_index.clone()); // [B/2, 1]
-                let td = y - q.clone();
-                let loss = (huber(td.clone(), c.huber_delta) * half.weight.clone())
-                    .sum()
-                    .div_scalar(n);
-                (loss, (q.detach(), td.detach()))
-            });
-        let grad_norm = clip_global_norm(&self.online, &mut grads, c.grad_clip_norm);
-        self.online = self
-            .optimizer
-            .step(c.learning_rate, self.online.clone(), grads);
+            // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a) (this half's
+            //    share of the batch mean).
+            let q = online
+                .forward(half.scans.clone(), half.state.clone())
+                .gather(1, half.action_index.clone()); // [B/2, 1]
+            let td = y - q.clone();
+            let loss = (huber(td.clone(), c.huber_delta) * half.weight.clone())
+                .sum()
+                .div_scalar(n);
+            (loss, (q.detach(), td.detach()))
+        });
+        // The gradient clipped by its global norm, one Adam step.
+        let (online, grad_norm) = self.optimizer.step(self.online.clone(), grads);
+        self.online = online;
         self.updates += 1;
 
         // 4. Every C updates, Q̂ ← Q.
@@ -154,14 +150,14 @@ impl Dqn {
     pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
         w.module("online.bpk", &self.online)?;
         w.module("target.bpk", &self.target)?;
-        w.optimizer("adam.bpk", &self.optimizer)
+        w.optimizer("adam.state", &self.optimizer)
     }
 
     /// Restores the agent's parts from a checkpoint taken after `updates` updates.
     pub fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
         self.online = r.module("online.bpk", self.online.clone())?;
         self.target = r.module("target.bpk", self.target.clone())?;
-        self.optimizer = r.optimizer("adam.bpk", adam())?;
+        r.optimizer("adam.state", &mut self.optimizer, &self.online)?;
         self.updates = updates;
         Ok(())
     }

@@ -15,14 +15,15 @@
 //! clipping. The smoothing noise is drawn from the learner's own generator, seeded from the
 //! run seed and kept in checkpoints, so lockstep runs stay byte-identical.
 
-use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::ddpg::{actor_step, critic_step, mean_q_of_policy, new_critic, new_policy};
+use crate::ddpg::{
+    actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy, new_critic, new_policy,
+};
 use crate::dqn::UpdateOutput;
-use crate::optim::{adam, map_halves, soft_update};
+use crate::optim::{Adam, map_halves, soft_update};
 use throng_shared::config::{Config, DdpgConfig, Td3Config};
 use throng_shared::network::{CriticNetwork, PolicyNetwork, project_actions};
 use throng_shared::seed::{Rng, Stream, derive};
@@ -50,8 +51,8 @@ pub struct Td3 {
     critics: [CriticNetwork; 2],
     actor_target: PolicyNetwork,
     critic_targets: [CriticNetwork; 2],
-    actor_optimizer: ModuleOptimizer,
-    critic_optimizers: [ModuleOptimizer; 2],
+    actor_optimizer: Adam,
+    critic_optimizers: [Adam; 2],
     /// Draws the target-policy smoothing noise.
     rng: Rng,
     updates: u64,
@@ -72,8 +73,8 @@ impl Td3 {
             critic_targets: [critics[0].valid(), critics[1].valid()],
             actor,
             critics,
-            actor_optimizer: adam(),
-            critic_optimizers: [adam(), adam()],
+            actor_optimizer: actor_adam(&config.ddpg),
+            critic_optimizers: [critic_adam(&config.ddpg), critic_adam(&config.ddpg)],
             rng: Rng::new(derive(config.run.seed, Stream::TargetSmoothing, &[])),
             updates: 0,
         }
@@ -122,8 +123,8 @@ impl Td3 {
         let [critic1, critic2] = self.critics.clone();
         let [optimizer1, optimizer2] = &mut self.critic_optimizers;
         let ((critic1, step), (critic2, _)) = rayon::join(
-            || critic_step(critic1, optimizer1, c, batch, y.clone()),
-            || critic_step(critic2, optimizer2, c, batch, y.clone()),
+            || critic_step(critic1, optimizer1, batch, y.clone()),
+            || critic_step(critic2, optimizer2, batch, y.clone()),
         );
         self.critics = [critic1, critic2];
         self.updates += 1;
@@ -133,7 +134,6 @@ impl Td3 {
             self.actor = actor_step(
                 self.actor.clone(),
                 &mut self.actor_optimizer,
-                c,
                 &self.critics[0],
                 batch,
             );
@@ -159,7 +159,7 @@ impl Td3 {
     pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
         w.module("actor.bpk", &self.actor)?;
         w.module("actor_target.bpk", &self.actor_target)?;
-        w.optimizer("actor_adam.bpk", &self.actor_optimizer)?;
+        w.optimizer("actor_adam.state", &self.actor_optimizer)?;
         for i in 0..2 {
             w.module(&format!("critic{}.bpk", i + 1), &self.critics[i])?;
             w.module(
@@ -167,7 +167,7 @@ impl Td3 {
                 &self.critic_targets[i],
             )?;
             w.optimizer(
-                &format!("critic{}_adam.bpk", i + 1),
+                &format!("critic{}_adam.state", i + 1),
                 &self.critic_optimizers[i],
             )?;
         }
@@ -178,15 +178,18 @@ impl Td3 {
     pub fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
         self.actor = r.module("actor.bpk", self.actor.clone())?;
         self.actor_target = r.module("actor_target.bpk", self.actor_target.clone())?;
-        self.actor_optimizer = r.optimizer("actor_adam.bpk", adam())?;
+        r.optimizer("actor_adam.state", &mut self.actor_optimizer, &self.actor)?;
         for i in 0..2 {
             self.critics[i] = r.module(&format!("critic{}.bpk", i + 1), self.critics[i].clone())?;
             self.critic_targets[i] = r.module(
                 &format!("critic{}_target.bpk", i + 1),
                 self.critic_targets[i].clone(),
             )?;
-            self.critic_optimizers[i] =
-                r.optimizer(&format!("critic{}_adam.bpk", i + 1), adam())?;
+            r.optimizer(
+                &format!("critic{}_adam.state", i + 1),
+                &mut self.critic_optimizers[i],
+                &self.critics[i],
+            )?;
         }
         self.rng = r.json("td3_rng.json")?;
         self.updates = updates;

@@ -47,9 +47,9 @@ fn empty_batch(actor: u32, incarnation: u64) -> Box<TransitionBatch> {
 }
 
 /// The 4 environment streams of `actor` in its life `incarnation`.
-fn streams(actor: u32, incarnation: u64) -> Vec<SyntheticStream> {
+fn streams(config: &Config, actor: u32, incarnation: u64) -> Vec<SyntheticStream> {
     (0..4)
-        .map(|e| SyntheticStream::new((incarnation * 2 + u64::from(actor)) * 16 + e, 360))
+        .map(|e| SyntheticStream::new((incarnation * 2 + u64::from(actor)) * 16 + e, config))
         .collect()
 }
 
@@ -63,7 +63,7 @@ fn publish(run_id: &str, actor: u32) {
     let stopping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let publisher = services::transitions_publisher(&service, stopping, Duration::from_secs(2))
         .expect("publisher");
-    let mut streams = streams(actor, 1);
+    let mut streams = streams(&config, actor, 1);
     let mut batch = empty_batch(actor, 1);
     use iceoryx2::prelude::PortFactory as _;
     while service.dynamic_config().number_of_subscribers() == 0 {
@@ -90,12 +90,17 @@ fn main() {
     // Fill the table with an earlier life of actor 0 (the publishers' new life starts their
     // accounting afresh).
     let mut fill = empty_batch(0, 0);
-    let mut fill_streams = streams(0, 0);
+    let mut fill_streams = streams(&config, 0, 0);
     let mut sequence = 0;
     while server.table().len() < config.replay.capacity {
         write_batch(&mut fill, &mut fill_streams, sequence);
         server.receive_batch(&fill);
         sequence += 1;
+        let rejected = server.stats().rejected;
+        assert!(
+            rejected.iter().all(|&n| n == 0),
+            "the server rejects the synthetic transitions (counts by reason: {rejected:?})"
+        );
     }
     let before = server.stats();
     let node = ns.quiet_node("bench-replay").expect("node");

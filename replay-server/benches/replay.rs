@@ -46,7 +46,8 @@ fn main() {
     let mut table = Table::new(&config.replay, config.laser.beams(), 1);
     let rss_before = rss_bytes();
     // 8 actor-env streams interleaved batch by batch, as 8 envs of 2 actors would arrive.
-    let mut streams: Vec<SyntheticStream> = (0..8).map(|i| SyntheticStream::new(i, 360)).collect();
+    let mut streams: Vec<SyntheticStream> =
+        (0..8).map(|i| SyntheticStream::new(i, &config)).collect();
     let mut batch = vec![Transition::ZERO; TRANSITIONS_PER_BATCH];
     // Fill to capacity.
     let mut k = 0;
@@ -124,9 +125,10 @@ fn insert(table: &mut Table, validator: &Validator, streams: &mut [SyntheticStre
 /// Stores the valid transitions of `batch`.
 fn insert_validated(table: &mut Table, validator: &Validator, batch: &[Transition]) {
     for t in batch {
-        if validator.check(t).is_ok() {
-            table.insert(t);
+        if let Err(reason) = validator.check(t) {
+            panic!("the validator rejects a synthetic transition: {reason:?}");
         }
+        table.insert(t);
     }
 }
 

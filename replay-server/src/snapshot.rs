@@ -488,7 +488,7 @@ mod tests {
 
     fn filled(config: &Config, n: usize) -> Table {
         let mut table = Table::new(&config.replay, 360, 3);
-        let mut stream = Stream::new(3, 360);
+        let mut stream = Stream::new(3, &Config::default());
         let mut keys = Vec::new();
         for i in 0..n {
             keys.push(table.insert(&stream.next_transition()));

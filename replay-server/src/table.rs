@@ -685,13 +685,13 @@ mod tests {
     }
 
     fn blank() -> Transition {
-        Stream::new(0, 360).next_transition()
+        Stream::new(0, &Config::default()).next_transition()
     }
 
     #[test]
     fn an_inserted_transition_reads_back_identically() {
         let mut t = table(100, "prioritized");
-        let mut stream = Stream::new(1, 360);
+        let mut stream = Stream::new(1, &Config::default());
         let originals: Vec<Transition> = (0..50).map(|_| stream.next_transition()).collect();
         for o in &originals {
             t.insert(o);
@@ -708,7 +708,7 @@ mod tests {
     #[test]
     fn consecutive_transitions_share_their_scans() {
         let mut t = table(1000, "prioritized");
-        let mut stream = Stream::new(2, 360);
+        let mut stream = Stream::new(2, &Config::default());
         for _ in 0..1000 {
             t.insert(&stream.next_transition());
         }
@@ -720,7 +720,9 @@ mod tests {
     fn interleaved_streams_still_share_their_scans() {
         // 16 streams, a batch of 32 from each in turn: a scan comes back 16 batches later.
         let mut t = table(30_000, "prioritized");
-        let mut streams: Vec<Stream> = (0..16).map(|i| Stream::new(100 + i, 360)).collect();
+        let mut streams: Vec<Stream> = (0..16)
+            .map(|i| Stream::new(100 + i, &Config::default()))
+            .collect();
         for round in 0..40 {
             for stream in &mut streams {
                 for _ in 0..32 {
@@ -735,7 +737,7 @@ mod tests {
     #[test]
     fn fifo_eviction_keeps_exactly_the_newest_capacity_items() {
         let mut t = table(100, "uniform");
-        let mut stream = Stream::new(3, 360);
+        let mut stream = Stream::new(3, &Config::default());
         for _ in 0..357 {
             t.insert(&stream.next_transition());
         }
@@ -751,7 +753,7 @@ mod tests {
     #[test]
     fn a_stale_key_update_changes_nothing() {
         let mut t = table(10, "prioritized");
-        let mut stream = Stream::new(4, 360);
+        let mut stream = Stream::new(4, &Config::default());
         let first = t.insert(&stream.next_transition());
         for _ in 0..10 {
             t.insert(&stream.next_transition());
@@ -770,7 +772,7 @@ mod tests {
     fn sampled_frequencies_match_p_alpha_chi_square() {
         let n = 50;
         let mut t = table(n, "prioritized");
-        let mut stream = Stream::new(5, 360);
+        let mut stream = Stream::new(5, &Config::default());
         let mut keys = Vec::new();
         for _ in 0..n {
             keys.push(t.insert(&stream.next_transition()));
@@ -810,7 +812,7 @@ mod tests {
     #[test]
     fn importance_weights_equal_the_formula() {
         let mut t = table(8, "prioritized");
-        let mut stream = Stream::new(6, 360);
+        let mut stream = Stream::new(6, &Config::default());
         let keys: Vec<u64> = (0..8)
             .map(|_| t.insert(&stream.next_transition()))
             .collect();
@@ -842,7 +844,7 @@ mod tests {
     #[test]
     fn new_transitions_take_the_actors_priority_or_the_maximum() {
         let mut t = table(8, "prioritized");
-        let mut stream = Stream::new(8, 360);
+        let mut stream = Stream::new(8, &Config::default());
         let mut with = stream.next_transition();
         with.priority = 3.0;
         t.insert(&with);
@@ -855,7 +857,7 @@ mod tests {
     fn an_inconsistent_frozen_table_is_refused_not_thawed() {
         let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
         let mut t = Table::new(&config.replay, 360, 9);
-        let mut stream = Stream::new(9, 360);
+        let mut stream = Stream::new(9, &Config::default());
         for _ in 0..100 {
             t.insert(&stream.next_transition());
         }
@@ -884,7 +886,7 @@ mod tests {
     fn freeze_and_thaw_give_the_same_table() {
         let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
         let mut t = Table::new(&config.replay, 360, 9);
-        let mut stream = Stream::new(9, 360);
+        let mut stream = Stream::new(9, &Config::default());
         for _ in 0..500 {
             t.insert(&stream.next_transition());
         }

@@ -82,7 +82,7 @@ fn mutated_and_resealed_snapshots_are_refused_or_loaded_never_a_panic() {
     let config = config();
     let dir = scratch("snapshot");
     let mut table = Table::new(&config.replay, config.laser.beams(), 1);
-    let mut stream = SyntheticStream::new(2, config.laser.beams());
+    let mut stream = SyntheticStream::new(2, &config);
     for _ in 0..100 {
         table.insert(&stream.next_transition());
     }
@@ -151,7 +151,7 @@ fn random_transition_batches_are_validated_never_a_panic() {
             flags: rng.next_u64() as u32,
             transitions: [Transition::ZERO; TRANSITIONS_PER_BATCH],
         });
-        let mut stream = SyntheticStream::new(case as u64, config.laser.beams());
+        let mut stream = SyntheticStream::new(case as u64, &config);
         let max_mm = (config.laser.max_range * 1000.0) as u16;
         for t in batch.transitions.iter_mut() {
             // A valid transition of this run first, then damage to some of its fields.
