@@ -6,7 +6,7 @@ use burn::store::{ModuleSnapshot, SafetensorsStore};
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::ddpg::Ddpg;
+use crate::ddpg::{Ddpg, PolicyDiagnostics};
 use crate::dqn::{Dqn, UpdateOutput};
 use crate::td3::Td3;
 use throng_shared::config::{Algorithm, Config};
@@ -90,6 +90,19 @@ impl Agent {
                 .into_scalar::<f32>(),
             Agent::Ddpg(a) => a.mean_q_of_policy(scans, state),
             Agent::Td3(a) => a.mean_q_of_policy(scans, state),
+        }
+    }
+
+    /// μ against its (first) critic on `scans`/`state` (DDPG, TD3; `None` for DQN).
+    pub fn policy_diagnostics(
+        &self,
+        scans: Tensor<3>,
+        state: Tensor<2>,
+    ) -> Option<PolicyDiagnostics> {
+        match self {
+            Agent::Dqn(_) => None,
+            Agent::Ddpg(a) => Some(a.policy_diagnostics(scans, state)),
+            Agent::Td3(a) => Some(a.policy_diagnostics(scans, state)),
         }
     }
 

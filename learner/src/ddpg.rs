@@ -182,6 +182,11 @@ impl Ddpg {
         mean_q_of_policy(&self.actor, &self.critic, scans, state)
     }
 
+    /// μ against the critic on the given states.
+    pub fn policy_diagnostics(&self, scans: Tensor<3>, state: Tensor<2>) -> PolicyDiagnostics {
+        policy_diagnostics(&self.actor, &self.critic, scans, state)
+    }
+
     /// Writes the agent's parts into a checkpoint.
     pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
         w.module("actor.bpk", &self.actor)?;
@@ -222,6 +227,53 @@ pub fn mean_q_of_policy(
         .forward(scans, state, action)
         .mean()
         .into_scalar::<f32>()
+}
+
+/// How μ stands against its critic on a set of states: whether the critic would rather drive
+/// straight at the goal, and how steep the critic is where μ acts. A policy that stalls while
+/// the critic ranks the goal higher (a positive advantage) and the gradient has vanished is
+/// stuck in the actor step, not misled by the critic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolicyDiagnostics {
+    /// Mean Q(s, a_goal) − Q(s, μ(s)), a_goal full speed straight at the goal (the state's
+    /// goal bearing).
+    pub goal_advantage: f32,
+    /// Mean ‖∂Q(s, a)/∂a‖ at a = μ(s).
+    pub action_gradient: f32,
+}
+
+/// [`PolicyDiagnostics`] of `actor` against `critic` on `scans`/`state`.
+pub fn policy_diagnostics(
+    actor: &PolicyNetwork,
+    critic: &CriticNetwork,
+    scans: Tensor<3>,
+    state: Tensor<2>,
+) -> PolicyDiagnostics {
+    let action = actor.valid().forward(scans.clone(), state.clone()).inner();
+    let [rows, dims] = action.dims();
+    // The goal bearing (cos, sin) is the state's second and third entry; a turn rate, if μ has
+    // one, is 0.
+    let bearing = state.clone().inner().narrow(1, 1, 2);
+    let goal = match dims {
+        2 => bearing,
+        _ => Tensor::cat(
+            vec![bearing, Tensor::zeros([rows, dims - 2], &action.device())],
+            1,
+        ),
+    };
+    let plain = critic.valid();
+    let q_goal = plain.forward(scans.clone(), state.clone(), goal);
+    let action = Tensor::from_inner(action).require_grad();
+    let q = critic.forward(scans, state, action.clone());
+    let advantage = (q_goal - q.clone().inner()).mean().into_scalar::<f32>();
+    let grads = q.sum().backward();
+    let gradient = action.grad(&grads).map_or(0.0, |g| {
+        g.square().sum_dim(1).sqrt().mean().into_scalar::<f32>()
+    });
+    PolicyDiagnostics {
+        goal_advantage: advantage,
+        action_gradient: gradient,
+    }
 }
 
 #[cfg(test)]
@@ -319,6 +371,60 @@ pub(crate) mod tests {
         // The actor climbs the critic (the critic moves too, but toward the same rewards).
         assert!(q_after > q_before - 1e-3, "{q_before} → {q_after}");
         assert_eq!(agent.updates(), 61);
+    }
+
+    #[test]
+    fn the_action_gradient_matches_finite_differences() {
+        let config = tiny_config("ddpg");
+        let device = training_device(Backend::Flex);
+        let mut rng = Rng::new(21);
+        let actor = new_policy(&config, &device, &mut rng);
+        // A critic with its usual output layer (not the small one), for a slope to measure.
+        let critic = initialize(
+            CriticNetwork::new(&NetworkSpec::critic(&config), &device),
+            &mut rng,
+        );
+        let batch = tiny_batch(&config, 1, 1.0, 22);
+        let (scans, state) = (batch.scans.clone(), batch.state.clone());
+        let d = policy_diagnostics(&actor, &critic, scans.clone(), state.clone());
+        let q = |action: Vec<f32>| {
+            let n = action.len();
+            let action = Tensor::<2>::from_data(TensorData::new(action, [1, n]), &device);
+            critic
+                .valid()
+                .forward(scans.clone(), state.clone(), action)
+                .into_scalar::<f32>()
+        };
+        let mu: Vec<f32> = actor
+            .valid()
+            .forward(scans.clone(), state.clone())
+            .into_data()
+            .iter::<f32>()
+            .collect();
+        let h = 1e-2;
+        let slope: Vec<f32> = (0..mu.len())
+            .map(|i| {
+                let (mut up, mut down) = (mu.clone(), mu.clone());
+                up[i] += h;
+                down[i] -= h;
+                (q(up) - q(down)) / (2.0 * h)
+            })
+            .collect();
+        let norm = slope.iter().map(|g| g * g).sum::<f32>().sqrt();
+        assert!(norm > 1e-2, "a slope to measure: {norm}");
+        assert!(
+            (d.action_gradient - norm).abs() <= 1e-2 * norm,
+            "{} vs {norm}",
+            d.action_gradient
+        );
+        let state_values: Vec<f32> = state.clone().into_data().iter::<f32>().collect();
+        let goal = state_values[1..3].to_vec();
+        let expected = q(goal) - q(mu);
+        assert!(
+            (d.goal_advantage - expected).abs() <= 1e-5,
+            "{} vs {expected}",
+            d.goal_advantage
+        );
     }
 
     #[test]

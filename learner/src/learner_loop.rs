@@ -531,6 +531,12 @@ impl Learner {
             },
             ..LearnerRecord::default()
         };
+        if let Some(d) = fixed
+            .and_then(|(scans, state)| self.agent.policy_diagnostics(scans.clone(), state.clone()))
+        {
+            record.goal_advantage = Some(f64::from(d.goal_advantage));
+            record.action_gradient = Some(f64::from(d.action_gradient));
+        }
         period.window.fill(&mut record);
         tracing::info!(
             updates = self.state.updates,

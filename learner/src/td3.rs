@@ -20,7 +20,8 @@ use burn::prelude::*;
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::ddpg::{
-    actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy, new_critic, new_policy,
+    PolicyDiagnostics, actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy,
+    new_critic, new_policy, policy_diagnostics,
 };
 use crate::dqn::UpdateOutput;
 use crate::optim::{Adam, map_halves, soft_update};
@@ -153,6 +154,11 @@ impl Td3 {
     /// Mean Q₁(s, μ(s)) over the given states.
     pub fn mean_q_of_policy(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
         mean_q_of_policy(&self.actor, &self.critics[0], scans, state)
+    }
+
+    /// μ against the first critic on the given states.
+    pub fn policy_diagnostics(&self, scans: Tensor<3>, state: Tensor<2>) -> PolicyDiagnostics {
+        policy_diagnostics(&self.actor, &self.critics[0], scans, state)
     }
 
     /// Writes the agent's parts into a checkpoint.

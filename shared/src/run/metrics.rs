@@ -10,7 +10,9 @@
 //! | `losses/loss` | learner | mean loss over the period (DQN: weighted Huber; DDPG/TD3: critic) |
 //! | `losses/mean_q` | learner | mean Q(s, a) of the sampled transitions |
 //! | `losses/grad_norm` | learner | mean global gradient norm before clipping |
-//! | `losses/fixed_max_q` | learner | mean max_a Q(s, a) over a fixed set of states (thesis Fig. 4.3) |
+//! | `losses/fixed_max_q` | learner | mean max_a Q(s, a) over a fixed set of states (thesis Fig. 4.3); DDPG/TD3: Q(s, μ(s)) |
+//! | `losses/goal_advantage` | learner | DDPG/TD3, on the fixed states: mean Q(s, a_goal) − Q(s, μ(s)), a_goal full speed at the goal |
+//! | `losses/action_gradient` | learner | DDPG/TD3, on the fixed states: mean ‖∂Q/∂a‖ at μ(s) |
 //! | `charts/*_rate` | learner | share of the period's episodes that ended in success / person collision / wall collision / timeout |
 //! | `charts/mean_return` | learner | mean undiscounted return of the period's episodes |
 //! | `charts/discomfort` | learner | share of the period's steps with a person within the discomfort distance |
@@ -74,6 +76,20 @@ pub struct LearnerRecord {
         skip_serializing_if = "Option::is_none"
     )]
     pub fixed_max_q: Option<f64>,
+    /// DDPG/TD3: mean Q(s, a_goal) − Q(s, μ(s)) over the fixed states.
+    #[serde(
+        rename = "losses/goal_advantage",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub goal_advantage: Option<f64>,
+    /// DDPG/TD3: mean ‖∂Q/∂a‖ at μ(s) over the fixed states.
+    #[serde(
+        rename = "losses/action_gradient",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub action_gradient: Option<f64>,
     /// Episodes finished in the period.
     #[serde(rename = "charts/episodes_in_period")]
     pub episodes_in_period: u64,
