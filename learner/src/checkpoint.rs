@@ -9,12 +9,12 @@ use std::path::{Path, PathBuf};
 
 use burn::module::Module;
 use burn::tensor::Bytes;
-
-use crate::optim::Adam;
 use serde::{Deserialize, Serialize};
 use throng_shared::checksum::checksum;
 use throng_shared::run::checkpoint::{DONE, MANIFEST, checkpoint_dirs, dir_name, is_complete};
 use throng_shared::run::write_atomic;
+
+use crate::optim::Adam;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -162,9 +162,9 @@ impl CheckpointWriter {
 }
 
 /// Runs one of burn's record decoders on a file's bytes. They return errors for most damage
-/// but `expect` on some (found by fuzzing: an optimiser record tensor without a parameter id),
-/// so a panic inside is caught and refused like any other damage; nothing of the record
-/// survives it.
+/// but `expect` on some (found by fuzzing, in burn's optimiser records, which throng no longer
+/// writes; its module records may hide more), so a panic inside is caught and refused like any
+/// other damage; nothing of the record survives it.
 fn decode<T>(path: &Path, f: impl FnOnce() -> Result<T, String>) -> Result<T, CheckpointError> {
     let refused = |message: String| CheckpointError::Record {
         path: path.to_path_buf(),

@@ -137,7 +137,8 @@ pub struct Adam {
     moments: Vec<Moments>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+/// One parameter's moments (empty until its first gradient).
+#[derive(Debug, Clone, Default, PartialEq)]
 struct Moments {
     first: Vec<f32>,
     second: Vec<f32>,
@@ -406,20 +407,12 @@ impl ModuleMapper for Step<'_> {
         let mut data = inner.into_data();
         let params: &mut [f32] = data.as_mut_slice().expect("parameters are f32");
         let grads: &[f32] = grad.as_slice().expect("gradients are f32");
-        while self.moments.len() <= index {
-            let len = if self.moments.len() == index {
-                params.len()
-            } else {
-                0
-            };
-            self.moments.push(Moments {
-                first: vec![0.0; len],
-                second: vec![0.0; len],
-            });
+        if self.moments.len() <= index {
+            self.moments.resize_with(index + 1, Moments::default);
         }
         let Moments { first, second } = &mut self.moments[index];
         if first.len() != params.len() {
-            // A parameter that had no gradient until now.
+            // The first gradient of this parameter: both moments start at 0.
             *first = vec![0.0; params.len()];
             *second = vec![0.0; params.len()];
         }
