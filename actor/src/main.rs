@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use throng_actor::evaluation::{evaluate, failures, summarize};
 use throng_actor::policy::{OrcaRobot, Policy, SocialForceRobot, load_learned};
 use throng_actor::process::actor::check_identity;
-use throng_actor::process::evaluator;
+use throng_actor::process::{evaluator, yield_to_learner};
 use throng_actor::sim::robot::ActionGrid;
 use throng_actor::tools::protocol::Protocol;
 use throng_actor::tools::{bench, render, tune};
@@ -264,6 +264,7 @@ fn run(cli: Cli) -> Result<()> {
             domain,
         } => {
             let config = config.load()?;
+            yield_to_learner_if_configured(&config);
             let identity = ActorIdentity {
                 actor_id,
                 actors,
@@ -409,6 +410,15 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// [`yield_to_learner`] when `actor.yield_to_learner` asks for it; a refusal only costs speed.
+fn yield_to_learner_if_configured(config: &Config) {
+    if config.actor.yield_to_learner
+        && let Err(e) = yield_to_learner()
+    {
+        tracing::warn!("could not yield the CPU to the learner (SCHED_IDLE): {e}");
+    }
 }
 
 fn default_incarnation() -> u64 {

@@ -33,13 +33,15 @@ impl Agent {
         }
     }
 
-    /// One update.
+    /// One update, run on one of the compute threads (rayon's pool): there, each of the
+    /// update's fork-joins runs one part in place and hands only the other to the second
+    /// thread, where from the learner's own thread every join would wake both.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
-        match self {
+        rayon::scope(|_| match self {
             Agent::Dqn(a) => a.update(batch),
             Agent::Ddpg(a) => a.update(batch),
             Agent::Td3(a) => a.update(batch),
-        }
+        })
     }
 
     /// Updates performed.

@@ -29,6 +29,7 @@ pub struct HostBatch {
     /// Replay keys, for the priority updates.
     pub keys: Vec<u64>,
     action_dim: usize,
+    parts: usize,
 }
 
 /// A batch as tensors on the training device.
@@ -54,6 +55,8 @@ pub struct DeviceBatch {
     pub weight: Tensor<2>,
     /// The replay keys, in batch order.
     pub keys: Vec<u64>,
+    /// Into how many pieces [`DeviceBatch::pieces`] cuts the batch (`learner.batch_parts`).
+    pub parts: usize,
 }
 
 impl HostBatch {
@@ -69,6 +72,7 @@ impl HostBatch {
             weight: Vec::new(),
             keys: Vec::new(),
             action_dim: config.continuous_action_dim(),
+            parts: config.learner.batch_parts,
         }
     }
 
@@ -137,6 +141,7 @@ impl HostBatch {
             discount: column(&self.discount),
             weight: column(&self.weight),
             keys: self.keys.clone(),
+            parts: self.parts,
         }
     }
 }
@@ -152,11 +157,22 @@ impl DeviceBatch {
         self.keys.is_empty()
     }
 
-    /// The first and the second half of the batch (views of its tensors, no copies).
-    pub fn halves(&self) -> [DeviceBatch; 2] {
+    /// The batch cut into `parts` consecutive pieces as equal as can be (never more pieces
+    /// than rows), each with the row it starts at: views of its tensors, no copies.
+    pub fn pieces(&self) -> Vec<(usize, DeviceBatch)> {
         let n = self.len();
-        let first = n / 2;
-        [(0, first), (first, n - first)].map(|(start, len)| DeviceBatch {
+        let parts = self.parts.clamp(1, n.max(1));
+        (0..parts)
+            .map(|i| {
+                let (start, end) = (i * n / parts, (i + 1) * n / parts);
+                (start, self.rows(start, end - start))
+            })
+            .collect()
+    }
+
+    /// Rows `start..start + len` (views, no copies), as one piece.
+    fn rows(&self, start: usize, len: usize) -> DeviceBatch {
+        DeviceBatch {
             scans: self.scans.clone().narrow(0, start, len),
             state: self.state.clone().narrow(0, start, len),
             next_scans: self.next_scans.clone().narrow(0, start, len),
@@ -167,6 +183,7 @@ impl DeviceBatch {
             discount: self.discount.clone().narrow(0, start, len),
             weight: self.weight.clone().narrow(0, start, len),
             keys: self.keys[start..start + len].to_vec(),
-        })
+            parts: 1,
+        }
     }
 }

@@ -24,7 +24,7 @@ use burn::prelude::*;
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::dqn::UpdateOutput;
-use crate::optim::{Adam, gradients_by_halves, map_halves, soft_update};
+use crate::optim::{Adam, gradients_by_parts, map_parts, soft_update};
 use throng_shared::config::{Config, DdpgConfig};
 use throng_shared::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -51,7 +51,7 @@ pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetw
 /// mean(w · (y − Q(s, a))²), clipped, one Adam step. Returns the new critic and what the step
 /// reports: that loss, the mean Q(s, a) before the step, |y − Q| per transition (the new
 /// priorities) and the gradient norm before clipping. The gradients are computed on the batch's
-/// two halves at once ([`gradients_by_halves`]).
+/// pieces at once ([`gradients_by_parts`]).
 pub fn critic_step(
     critic: CriticNetwork,
     optimizer: &mut Adam,
@@ -59,20 +59,24 @@ pub fn critic_step(
     y: Tensor<2>,
 ) -> (CriticNetwork, UpdateOutput) {
     let n = batch.len() as f64;
-    let (grads, loss, halves) = gradients_by_halves(&critic, batch, |critic, half, start| {
-        let q = critic.forward(half.scans.clone(), half.state.clone(), half.action.clone());
-        let td = y.clone().narrow(0, start, half.len()) - q.clone();
-        let loss = (td.clone().square() * half.weight.clone())
+    let (grads, loss, parts) = gradients_by_parts(&critic, batch, |critic, piece, start| {
+        let q = critic.forward(
+            piece.scans.clone(),
+            piece.state.clone(),
+            piece.action.clone(),
+        );
+        let td = y.clone().narrow(0, start, piece.len()) - q.clone();
+        let loss = (td.clone().square() * piece.weight.clone())
             .sum()
             .div_scalar(n);
         (loss, (q.detach(), td.detach()))
     });
     let (critic, grad_norm) = optimizer.step(critic, grads);
-    let step = UpdateOutput::from_halves(loss, grad_norm, halves);
+    let step = UpdateOutput::from_parts(loss, grad_norm, parts);
     (critic, step)
 }
 
-/// An actor step: ascend Q(s, μ(s)), the loss −mean Q(s, μ(s)), on the batch's two halves at
+/// An actor step: ascend Q(s, μ(s)), the loss −mean Q(s, μ(s)), on the batch's pieces at
 /// once. The critic is a plain copy: the gradient reaches the action through its weights
 /// without computing its own gradients.
 pub fn actor_step(
@@ -83,9 +87,9 @@ pub fn actor_step(
 ) -> PolicyNetwork {
     let critic = critic.valid();
     let n = batch.len() as f64;
-    let (grads, _, _) = gradients_by_halves(&actor, batch, |actor, half, _| {
-        let action = actor.forward(half.scans.clone(), half.state.clone());
-        let q = critic.forward(half.scans.clone(), half.state.clone(), action);
+    let (grads, _, _) = gradients_by_parts(&actor, batch, |actor, piece, _| {
+        let action = actor.forward(piece.scans.clone(), piece.state.clone());
+        let q = critic.forward(piece.scans.clone(), piece.state.clone(), action);
         (q.sum().div_scalar(-n), ())
     });
     optimizer.step(actor, grads).0
@@ -138,17 +142,17 @@ impl Ddpg {
     /// One update on `batch` (see the module docs). The loss reported is the critic's.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
-        // 2. y = R + γ^k Q'(s', μ'(s')), on the batch's halves at once.
+        // 2. y = R + γ^k Q'(s', μ'(s')), on the batch's pieces at once.
         let (actor_target, critic_target) = (&self.actor_target, &self.critic_target);
-        let y = map_halves(batch, |half, _| {
+        let y = map_parts(batch, |piece, _| {
             let next_action =
-                actor_target.forward(half.next_scans.clone(), half.next_state.clone());
+                actor_target.forward(piece.next_scans.clone(), piece.next_state.clone());
             let next_q = critic_target.forward(
-                half.next_scans.clone(),
-                half.next_state.clone(),
+                piece.next_scans.clone(),
+                piece.next_state.clone(),
                 next_action,
             );
-            half.reward.clone() + half.discount.clone() * next_q
+            piece.reward.clone() + piece.discount.clone() * next_q
         });
 
         // 3. Critic step.

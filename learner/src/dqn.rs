@@ -19,7 +19,7 @@ use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::optim::{Adam, gradients_by_halves, huber};
+use crate::optim::{Adam, gradients_by_parts, huber};
 use throng_shared::config::{Config, DqnConfig};
 use throng_shared::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -39,17 +39,13 @@ pub struct UpdateOutput {
 
 impl UpdateOutput {
     /// What an update reports, from its loss, its gradient norm and the Q(s, a) and y − Q of
-    /// the batch's two halves (`[B/2, 1]` each, in batch order).
-    pub fn from_halves(loss: f32, grad_norm: f64, halves: [(Tensor<2>, Tensor<2>); 2]) -> Self {
-        let [(q1, td1), (q2, td2)] = halves;
+    /// the batch's pieces (`[rows, 1]` each, in batch order).
+    pub fn from_parts(loss: f32, grad_norm: f64, parts: Vec<(Tensor<2>, Tensor<2>)>) -> Self {
+        let (q, td): (Vec<_>, Vec<_>) = parts.into_iter().unzip();
         Self {
             loss,
-            mean_q: Tensor::cat(vec![q1, q2], 0).mean().into_scalar::<f32>(),
-            td_abs: Tensor::cat(vec![td1, td2], 0)
-                .abs()
-                .into_data()
-                .iter::<f32>()
-                .collect(),
+            mean_q: Tensor::cat(q, 0).mean().into_scalar::<f32>(),
+            td_abs: Tensor::cat(td, 0).abs().into_data().iter::<f32>().collect(),
             grad_norm: grad_norm as f32,
         }
     }
@@ -99,32 +95,32 @@ impl Dqn {
     }
 
     /// One update on `batch` (see the module docs). Steps 2 and 3 run on the batch's two
-    /// halves at once ([`gradients_by_halves`]).
+    /// pieces at once ([`gradients_by_parts`]).
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
         let target = &self.target;
         let online_next = c.double.then(|| self.online.valid());
         let n = batch.len() as f64;
-        let (grads, loss, halves) = gradients_by_halves(&self.online, batch, |online, half, _| {
+        let (grads, loss, parts) = gradients_by_parts(&self.online, batch, |online, piece, _| {
             // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
-            let next_q_target = target.forward(half.next_scans.clone(), half.next_state.clone());
+            let next_q_target = target.forward(piece.next_scans.clone(), piece.next_state.clone());
             let next_q_online = online_next
                 .as_ref()
-                .map(|online| online.forward(half.next_scans.clone(), half.next_state.clone()));
+                .map(|online| online.forward(piece.next_scans.clone(), piece.next_state.clone()));
             let y = td_target(
-                half.reward.clone(),
-                half.discount.clone(),
+                piece.reward.clone(),
+                piece.discount.clone(),
                 next_q_target,
                 next_q_online,
             );
 
-            // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a) (this half's
+            // 3. Q(s, a) and the importance-weighted Huber loss of y − Q(s, a) (this piece's
             //    share of the batch mean).
             let q = online
-                .forward(half.scans.clone(), half.state.clone())
-                .gather(1, half.action_index.clone()); // [B/2, 1]
+                .forward(piece.scans.clone(), piece.state.clone())
+                .gather(1, piece.action_index.clone()); // [rows, 1]
             let td = y - q.clone();
-            let loss = (huber(td.clone(), c.huber_delta) * half.weight.clone())
+            let loss = (huber(td.clone(), c.huber_delta) * piece.weight.clone())
                 .sum()
                 .div_scalar(n);
             (loss, (q.detach(), td.detach()))
@@ -138,7 +134,7 @@ impl Dqn {
         if self.updates.is_multiple_of(c.target_update_interval) {
             self.target = self.online.valid();
         }
-        UpdateOutput::from_halves(loss, grad_norm, halves)
+        UpdateOutput::from_parts(loss, grad_norm, parts)
     }
 
     /// The network the actors act with (a plain copy of the online network).

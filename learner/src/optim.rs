@@ -5,6 +5,7 @@
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
+use rayon::prelude::*;
 use throng_shared::config::Backend;
 
 use crate::batch::DeviceBatch;
@@ -50,24 +51,26 @@ pub fn training_device(backend: Backend) -> Device {
     throng_shared::network::device(backend).autodiff()
 }
 
-/// The gradients of a loss that sums over a batch, computed on the batch's two halves at once
-/// (one per core): the two halves' gradients, which [`Adam::step`] adds. burn's own threading
-/// splits each operation instead, and on layers this small waking the second thread for each of
-/// an update's hundreds of operations costs more than it saves (BENCHMARKS.md, Learner); the
-/// halves wake it once.
+/// The gradients of a loss that sums over a batch, computed on the batch's pieces
+/// ([`DeviceBatch::pieces`]) at once: one rayon task per piece, taken by whichever compute
+/// thread is free, so that a core another process holds for a moment does not hold up the
+/// update (with exactly one piece per core, the other core waits at the join). Returns the
+/// pieces' gradients, which [`Adam::step`] adds. burn's own threading splits each operation
+/// instead, and on layers this small waking the second thread for each of an update's hundreds
+/// of operations costs more than it saves (BENCHMARKS.md, Learner); the pieces wake it once.
 ///
-/// `loss(network, half, start)` returns the share of the loss of `half` (rows `start..` of
-/// `batch`): its sum divided by the whole batch's size, so the two shares add up to the loss.
-/// It also returns whatever else the caller needs of the half. Each half runs on its own leaf
-/// copy of `module` (the same parameter tensors, nothing copied), so burn records two graphs
-/// that do not share a node and can be differentiated side by side.
+/// `loss(network, piece, start)` returns the share of the loss of `piece` (rows `start..` of
+/// `batch`): its sum divided by the whole batch's size, so the shares add up to the loss. It
+/// also returns whatever else the caller needs of the piece. Each piece runs on its own leaf
+/// copy of `module` (the same parameter tensors, nothing copied), so burn records graphs that
+/// do not share a node and can be differentiated side by side.
 ///
-/// Returns the halves' gradients, the loss, and the halves' extras in batch order.
-pub fn gradients_by_halves<M, R, F>(
+/// Returns the pieces' gradients, the loss, and the pieces' extras in batch order.
+pub fn gradients_by_parts<M, R, F>(
     module: &M,
     batch: &DeviceBatch,
     loss: F,
-) -> ([GradientsParams; 2], f32, [R; 2])
+) -> (Vec<GradientsParams>, f32, Vec<R>)
 where
     M: Module + Sync,
     R: Send,
@@ -80,34 +83,45 @@ where
             Param::from_mapped_value(id, tensor.detach().require_grad(), mapper)
         }
     }
-    let [first, second] = batch.halves();
-    let start = first.len();
-    let half = |rows: &DeviceBatch, start: usize| {
-        let network = module.clone().map(&mut FreshLeaves);
-        let (share, extra) = loss(&network, rows, start);
-        let value = share.clone().into_scalar::<f32>();
-        (
-            GradientsParams::from_grads(share.backward(), &network),
-            value,
-            extra,
-        )
-    };
-    let ((a, loss_a, first), (b, loss_b, second)) =
-        rayon::join(|| half(&first, 0), || half(&second, start));
-    ([a, b], loss_a + loss_b, [first, second])
+    let results: Vec<_> = batch
+        .pieces()
+        .par_iter()
+        .with_max_len(1)
+        .map(|(start, rows)| {
+            let network = module.clone().map(&mut FreshLeaves);
+            let (share, extra) = loss(&network, rows, *start);
+            let value = share.clone().into_scalar::<f32>();
+            (
+                GradientsParams::from_grads(share.backward(), &network),
+                value,
+                extra,
+            )
+        })
+        .collect();
+    let mut grads = Vec::with_capacity(results.len());
+    let mut extras = Vec::with_capacity(results.len());
+    let mut total = 0.0;
+    for (g, value, extra) in results {
+        grads.push(g);
+        total += value;
+        extras.push(extra);
+    }
+    (grads, total, extras)
 }
 
-/// `f` on the batch's two halves at once (one per core), its `[rows, ·]` results joined in batch
-/// order: for what needs no gradients, such as the targets. `f(half, start)` sees rows
-/// `start..` of `batch`.
-pub fn map_halves<F>(batch: &DeviceBatch, f: F) -> Tensor<2>
+/// `f` on the batch's pieces at once, its `[rows, ·]` results joined in batch order: for what
+/// needs no gradients, such as the targets. `f(piece, start)` sees rows `start..` of `batch`.
+pub fn map_parts<F>(batch: &DeviceBatch, f: F) -> Tensor<2>
 where
     F: Fn(&DeviceBatch, usize) -> Tensor<2> + Sync,
 {
-    let [first, second] = batch.halves();
-    let start = first.len();
-    let (a, b) = rayon::join(|| f(&first, 0), || f(&second, start));
-    Tensor::cat(vec![a, b], 0)
+    let results: Vec<Tensor<2>> = batch
+        .pieces()
+        .par_iter()
+        .with_max_len(1)
+        .map(|(start, rows)| f(rows, *start))
+        .collect();
+    Tensor::cat(results, 0)
 }
 
 /// Adam's decay rates and ε (burn's and PyTorch's β, PyTorch's and the DQN literature's ε).
@@ -120,7 +134,7 @@ const EPSILON: f32 = 1e-8;
 const SPLIT_MIN: usize = 16_384;
 
 /// Adam (Kingma & Ba 2015, in burn's arithmetic: the same result to the last bit) fused with
-/// what precedes it in every update: adding the batch halves' gradients and clipping their sum
+/// what precedes it in every update: adding the batch pieces' gradients and clipping their sum
 /// by its global norm, min(1, max_norm / ‖g‖) as PyTorch's `clip_grad_norm_` (burn's own
 /// clipping is per tensor). burn's Adam makes 13 element-wise passes over the parameters, the
 /// sum and the clipping 4 more, each allocating, all on the learner's main thread while the
@@ -158,11 +172,11 @@ impl Adam {
         }
     }
 
-    /// One step of `module` along the sum of the halves' gradients `grads`. Returns the stepped
+    /// One step of `module` along the sum of the pieces' gradients `grads`. Returns the stepped
     /// module and the gradient's global norm before clipping.
-    pub fn step<M: Module>(&mut self, module: M, grads: [GradientsParams; 2]) -> (M, f64) {
-        // Pass 1: g = g₁ + g₂ for each parameter, and ‖g‖².
-        let mut sum = SumHalves {
+    pub fn step<M: Module>(&mut self, module: M, grads: Vec<GradientsParams>) -> (M, f64) {
+        // Pass 1: g = g₁ + … + gₖ for each parameter, and ‖g‖².
+        let mut sum = SumParts {
             grads,
             summed: Vec::new(),
             squares: 0.0,
@@ -285,35 +299,39 @@ impl Adam {
     }
 }
 
-/// Adds the second half's gradient of each parameter to the first's, in visiting order, and
+/// Adds the other pieces' gradients of each parameter to the first's, in visiting order, and
 /// sums the squares of the result.
-struct SumHalves {
-    grads: [GradientsParams; 2],
-    /// Per parameter: g₁ + g₂, or `None` when it got no gradient.
+struct SumParts {
+    grads: Vec<GradientsParams>,
+    /// Per parameter: g₁ + … + gₖ, or `None` when it got no gradient.
     summed: Vec<Option<TensorData>>,
     squares: f64,
 }
 
-impl ModuleVisitor for SumHalves {
+impl ModuleVisitor for SumParts {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        let [a, b] = &mut self.grads;
-        let (mut sum, other) = match (a.remove::<D>(param.id), b.remove::<D>(param.id)) {
-            (Some(a), b) => (a.into_data(), b.map(Tensor::into_data)),
-            (None, Some(b)) => (b.into_data(), None),
-            (None, None) => {
-                self.summed.push(None);
-                return;
-            }
+        let mut parts = self
+            .grads
+            .iter_mut()
+            .filter_map(|g| g.remove::<D>(param.id))
+            .map(Tensor::into_data);
+        let Some(mut sum) = parts.next() else {
+            self.summed.push(None);
+            return;
         };
-        let other: &[f32] = match &other {
-            Some(other) => other.as_slice().expect("gradients are f32"),
-            None => &[],
-        };
+        let others: Vec<TensorData> = parts.collect();
+        let others: Vec<&[f32]> = others
+            .iter()
+            .map(|o| o.as_slice().expect("gradients are f32"))
+            .collect();
         let values: &mut [f32] = sum.as_mut_slice().expect("gradients are f32");
         let mid = split_point(values.len());
         let (v1, v2) = values.split_at_mut(mid);
-        let (o1, o2) = other.split_at(mid.min(other.len()));
-        let (s1, s2) = on_both_cores(mid, || add_and_square(v1, o1), || add_and_square(v2, o2));
+        let (s1, s2) = on_both_cores(
+            mid,
+            || add_and_square(v1, &others, 0),
+            || add_and_square(v2, &others, mid),
+        );
         self.squares += s1 + s2;
         self.summed.push(Some(sum));
     }
@@ -338,22 +356,30 @@ fn on_both_cores<A: Send, B: Send>(
     }
 }
 
-/// `values += other` (unless `other` is empty); returns Σ values², summed in 8 lanes so that it
+/// `values += others[i][offset..]` for every `i`, block by block so that each block of
+/// `values` is added to while in cache; returns Σ values², summed in 8 lanes so that it
 /// vectorises (the lanes are added in a fixed order: the same sum every run).
-fn add_and_square(values: &mut [f32], other: &[f32]) -> f64 {
-    for (v, o) in values.iter_mut().zip(other) {
-        *v += o;
-    }
+fn add_and_square(values: &mut [f32], others: &[&[f32]], offset: usize) -> f64 {
+    const BLOCK: usize = 1024;
     let mut lanes = [0f64; 8];
-    let chunks = values.chunks_exact(8);
-    let tail: f64 = chunks
-        .remainder()
-        .iter()
-        .map(|x| f64::from(*x).powi(2))
-        .sum();
-    for chunk in chunks {
-        for (lane, x) in lanes.iter_mut().zip(chunk) {
-            *lane += f64::from(*x) * f64::from(*x);
+    let mut tail = 0f64;
+    for (b, block) in values.chunks_mut(BLOCK).enumerate() {
+        let range = offset + b * BLOCK..offset + b * BLOCK + block.len();
+        for other in others {
+            for (v, o) in block.iter_mut().zip(&other[range.clone()]) {
+                *v += o;
+            }
+        }
+        let chunks = block.chunks_exact(8);
+        tail += chunks
+            .remainder()
+            .iter()
+            .map(|x| f64::from(*x).powi(2))
+            .sum::<f64>();
+        for chunk in chunks {
+            for (lane, x) in lanes.iter_mut().zip(chunk) {
+                *lane += f64::from(*x) * f64::from(*x);
+            }
         }
     }
     lanes.iter().sum::<f64>() + tail
@@ -505,27 +531,36 @@ mod tests {
         (critic, tiny_batch(&config, 16, 1.0, 12))
     }
 
-    /// The halves' gradients of Σ (Q(s, a) − R)².
-    fn halves(critic: &CriticNetwork, batch: &DeviceBatch) -> [GradientsParams; 2] {
-        gradients_by_halves(critic, batch, |critic, half, _| {
-            let q = critic.forward(half.scans.clone(), half.state.clone(), half.action.clone());
-            ((q - half.reward.clone()).square().sum(), ())
+    /// The pieces' gradients of Σ (Q(s, a) − R)².
+    fn pieces(critic: &CriticNetwork, batch: &DeviceBatch) -> Vec<GradientsParams> {
+        gradients_by_parts(critic, batch, |critic, piece, _| {
+            let q = critic.forward(
+                piece.scans.clone(),
+                piece.state.clone(),
+                piece.action.clone(),
+            );
+            ((q - piece.reward.clone()).square().sum(), ())
         })
         .0
     }
 
-    /// g₁ + g₂, scaled by `factor`, as burn's optimiser takes it.
-    fn summed(critic: &CriticNetwork, grads: [GradientsParams; 2], factor: f64) -> GradientsParams {
+    /// g₁ + … + gₖ (added in that order, as [`Adam::step`] does), scaled by `factor`, as
+    /// burn's optimiser takes it.
+    fn summed(critic: &CriticNetwork, grads: Vec<GradientsParams>, factor: f64) -> GradientsParams {
         struct Add {
-            grads: [GradientsParams; 2],
+            grads: Vec<GradientsParams>,
             sum: GradientsParams,
             factor: f64,
         }
         impl ModuleVisitor for Add {
             fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-                let [a, b] = &mut self.grads;
-                if let (Some(a), Some(b)) = (a.remove::<D>(param.id), b.remove::<D>(param.id)) {
-                    self.sum.register(param.id, (a + b).mul_scalar(self.factor));
+                let sum = self
+                    .grads
+                    .iter_mut()
+                    .filter_map(|g| g.remove::<D>(param.id))
+                    .reduce(|a, b| a + b);
+                if let Some(sum) = sum {
+                    self.sum.register(param.id, sum.mul_scalar(self.factor));
                 }
             }
         }
@@ -542,6 +577,49 @@ mod tests {
         flatten(&critic.valid())
     }
 
+    /// Every gradient of `grads`, flattened in the critic's visiting order.
+    fn gradient_values(critic: &CriticNetwork, grads: &GradientsParams) -> Vec<f32> {
+        struct Values<'a>(&'a GradientsParams, Vec<f32>);
+        impl ModuleVisitor for Values<'_> {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                let g = self.0.get::<D>(param.id).unwrap().into_data();
+                self.1.extend(g.iter::<f32>());
+            }
+        }
+        let mut values = Values(grads, Vec::new());
+        critic.visit(&mut values);
+        values.1
+    }
+
+    #[test]
+    fn the_pieces_cover_the_batch_and_their_gradients_add_up_to_the_whole_batchs() {
+        let (critic, mut batch) = critic_and_batch();
+        batch.parts = 1;
+        let whole = gradient_values(&critic, &summed(&critic, pieces(&critic, &batch), 1.0));
+        // 3 does not divide 16; 16 is one row per piece; 40 is more pieces than rows.
+        for parts in [2, 3, 4, 16, 40] {
+            batch.parts = parts;
+            let cut = batch.pieces();
+            assert_eq!(cut.len(), parts.min(16));
+            let mut next = 0;
+            for (start, piece) in &cut {
+                assert_eq!(*start, next, "{parts} pieces");
+                assert_eq!(piece.keys, batch.keys[next..next + piece.len()]);
+                next += piece.len();
+            }
+            assert_eq!(next, 16);
+            let grads = pieces(&critic, &batch);
+            assert_eq!(grads.len(), parts.min(16));
+            let sum = gradient_values(&critic, &summed(&critic, grads, 1.0));
+            for (a, b) in sum.iter().zip(&whole) {
+                assert!(
+                    (a - b).abs() <= 1e-4 * (1.0 + b.abs()),
+                    "{parts} pieces: {a} vs {b}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn adam_steps_as_burns_adam_to_the_last_bit() {
         let (critic, batch) = critic_and_batch();
@@ -549,9 +627,9 @@ mod tests {
         let mut ours = Adam::new(1e-3, 0.0);
         let (mut a, mut b) = (critic.clone(), critic);
         for _ in 0..5 {
-            let grads = summed(&b, halves(&b, &batch), 1.0);
+            let grads = summed(&b, pieces(&b, &batch), 1.0);
             b = burn_adam.step(1e-3, b, grads);
-            a = ours.step(a.clone(), halves(&a, &batch)).0;
+            a = ours.step(a.clone(), pieces(&a, &batch)).0;
             assert_eq!(params(&a), params(&b));
         }
     }
@@ -559,7 +637,7 @@ mod tests {
     #[test]
     fn the_gradient_is_clipped_by_its_global_norm() {
         let (critic, batch) = critic_and_batch();
-        let grads = summed(&critic, halves(&critic, &batch), 1.0);
+        let grads = summed(&critic, pieces(&critic, &batch), 1.0);
         let norm = {
             struct Squares<'a>(&'a GradientsParams, f64);
             impl ModuleVisitor for Squares<'_> {
@@ -574,7 +652,7 @@ mod tests {
         };
         // Clipped to half its norm: as burn's Adam on the gradient scaled by one half.
         let mut ours = Adam::new(1e-3, norm / 2.0);
-        let (stepped, reported) = ours.step(critic.clone(), halves(&critic, &batch));
+        let (stepped, reported) = ours.step(critic.clone(), pieces(&critic, &batch));
         assert!(
             (reported - norm).abs() <= 1e-9 * norm,
             "{reported} vs {norm}"
@@ -583,7 +661,7 @@ mod tests {
         let expected = burn_adam.step(
             1e-3,
             critic.clone(),
-            summed(&critic, halves(&critic, &batch), 0.5),
+            summed(&critic, pieces(&critic, &batch), 0.5),
         );
         for (a, b) in params(&stepped).iter().zip(params(&expected)) {
             assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-3), "{a} vs {b}");
@@ -592,8 +670,8 @@ mod tests {
         let mut unclipped = Adam::new(1e-3, 2.0 * norm);
         let mut plain = Adam::new(1e-3, 0.0);
         assert_eq!(
-            params(&unclipped.step(critic.clone(), halves(&critic, &batch)).0),
-            params(&plain.step(critic.clone(), halves(&critic, &batch)).0)
+            params(&unclipped.step(critic.clone(), pieces(&critic, &batch)).0),
+            params(&plain.step(critic.clone(), pieces(&critic, &batch)).0)
         );
     }
 
@@ -601,14 +679,14 @@ mod tests {
     fn a_restored_state_steps_exactly_as_the_saved_one() {
         let (critic, batch) = critic_and_batch();
         let mut adam = Adam::new(1e-3, 1.0);
-        let mut critic = adam.step(critic.clone(), halves(&critic, &batch)).0;
-        critic = adam.step(critic.clone(), halves(&critic, &batch)).0;
+        let mut critic = adam.step(critic.clone(), pieces(&critic, &batch)).0;
+        critic = adam.step(critic.clone(), pieces(&critic, &batch)).0;
         let bytes = adam.to_bytes();
         let mut restored = Adam::new(1e-3, 1.0);
         restored.restore(&bytes, &critic).unwrap();
         assert_eq!(restored.to_bytes(), bytes);
-        let a = adam.step(critic.clone(), halves(&critic, &batch)).0;
-        let b = restored.step(critic.clone(), halves(&critic, &batch)).0;
+        let a = adam.step(critic.clone(), pieces(&critic, &batch)).0;
+        let b = restored.step(critic.clone(), pieces(&critic, &batch)).0;
         assert_eq!(params(&a), params(&b));
     }
 
@@ -616,7 +694,7 @@ mod tests {
     fn a_damaged_state_is_refused_with_a_reason() {
         let (critic, batch) = critic_and_batch();
         let mut adam = Adam::new(1e-3, 1.0);
-        let critic = adam.step(critic.clone(), halves(&critic, &batch)).0;
+        let critic = adam.step(critic.clone(), pieces(&critic, &batch)).0;
         let bytes = adam.to_bytes();
         let refused = |bytes: &[u8]| Adam::new(1e-3, 1.0).restore(bytes, &critic).unwrap_err();
         assert!(refused(&bytes[..bytes.len() - 3]).contains("truncated"));

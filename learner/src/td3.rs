@@ -24,7 +24,7 @@ use crate::ddpg::{
     new_critic, new_policy, policy_diagnostics,
 };
 use crate::dqn::UpdateOutput;
-use crate::optim::{Adam, map_halves, soft_update};
+use crate::optim::{Adam, map_parts, soft_update};
 use throng_shared::config::{Config, DdpgConfig, Td3Config};
 use throng_shared::network::{CriticNetwork, PolicyNetwork, project_actions};
 use throng_shared::seed::{Rng, Stream, derive};
@@ -102,21 +102,26 @@ impl Td3 {
         let noise = self.smoothing_noise(&batch.action);
         let (actor_target, critic_targets) = (&self.actor_target, &self.critic_targets);
         let clip = self.td3.noise_clip;
-        let y = map_halves(batch, |half, start| {
+        let y = map_parts(batch, |piece, start| {
             let next_action =
-                actor_target.forward(half.next_scans.clone(), half.next_state.clone());
-            let noise = noise.clone().narrow(0, start, half.len());
+                actor_target.forward(piece.next_scans.clone(), piece.next_state.clone());
+            let noise = noise.clone().narrow(0, start, piece.len());
             let next_action = smoothed_target_action(next_action, noise, clip);
 
             // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)).
             let [next_q1, next_q2] = critic_targets.each_ref().map(|target| {
                 target.forward(
-                    half.next_scans.clone(),
-                    half.next_state.clone(),
+                    piece.next_scans.clone(),
+                    piece.next_state.clone(),
                     next_action.clone(),
                 )
             });
-            twin_target(half.reward.clone(), half.discount.clone(), next_q1, next_q2)
+            twin_target(
+                piece.reward.clone(),
+                piece.discount.clone(),
+                next_q1,
+                next_q2,
+            )
         });
 
         // 4. Both critics toward y, side by side (one per core).

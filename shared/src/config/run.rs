@@ -44,6 +44,7 @@ pub struct ActorConfig {
     pub weights_poll_steps: u64,
     pub initial_priorities: bool,
     pub retry_buffer: usize,
+    pub yield_to_learner: bool,
 }
 
 impl ActorConfig {
@@ -76,6 +77,7 @@ pub struct LearnerConfig {
     pub keep_checkpoints: usize,
     pub max_updates: u64,
     pub prefetch: usize,
+    pub batch_parts: usize,
     pub eval_interval: u64,
     pub eval_episodes: usize,
     pub eval_seed: u64,
@@ -95,6 +97,7 @@ impl LearnerConfig {
         );
         c.at_least_one("keep_checkpoints", self.keep_checkpoints as u64);
         c.at_least_one("prefetch", self.prefetch as u64);
+        c.at_least_one("batch_parts", self.batch_parts as u64);
         c.positive("plot_interval", self.plot_interval);
     }
 }
