@@ -44,6 +44,11 @@ impl Agent {
         })
     }
 
+    /// Whether the policy is continuous (DDPG, TD3).
+    pub fn is_continuous(&self) -> bool {
+        !matches!(self, Agent::Dqn(_))
+    }
+
     /// Updates performed.
     pub fn updates(&self) -> u64 {
         match self {

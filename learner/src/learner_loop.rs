@@ -11,6 +11,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use burn::prelude::*;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use serde::{Deserialize, Serialize};
@@ -269,7 +270,7 @@ impl Learner {
         let started = Instant::now();
         let mut period = Period::new();
         let mut replay = ReplayStats::default();
-        let mut fixed_states: Option<FixedStates> = None;
+        let mut fixed_states = FixedStates::default();
         let mut data_wait = Duration::ZERO;
         let mut pending_episodes: Vec<EpisodeStats> = Vec::new();
         let lockstep = self.config.lockstep.clone();
@@ -345,7 +346,7 @@ impl Learner {
                 self.report(
                     &mut period,
                     &replay,
-                    fixed_states.as_ref(),
+                    &fixed_states,
                     clock,
                     &mut records,
                     &status_pub,
@@ -390,7 +391,7 @@ impl Learner {
                 self.report(
                     &mut period,
                     &replay,
-                    fixed_states.as_ref(),
+                    &fixed_states,
                     clock,
                     &mut records,
                     &status_pub,
@@ -464,16 +465,20 @@ impl Learner {
         Ok(())
     }
 
-    /// One update on `fetched`, its new priorities sent back. The first batch's states become
-    /// the fixed states of the Q diagnostics.
+    /// One update on `fetched`, its new priorities sent back. The batch's states may join the
+    /// fixed states of the Q diagnostics.
     fn learn(
         &mut self,
         fetched: &Fetched,
-        fixed: &mut Option<FixedStates>,
+        fixed: &mut FixedStates,
         priorities: &Publisher<Ipc, [PriorityUpdate], ()>,
         period: &mut Period,
     ) -> Result<()> {
-        fixed.get_or_insert_with(|| (fetched.batch.scans.clone(), fetched.batch.state.clone()));
+        fixed.gather(
+            &fetched.batch,
+            self.config.laser.max_range,
+            self.agent.is_continuous(),
+        );
         let out = self.update(&fetched.batch);
         self.send_priorities(priorities, &fetched.batch.keys, &out)?;
         period.add(&out);
@@ -486,7 +491,7 @@ impl Learner {
         &mut self,
         period: &mut Period,
         replay: &ReplayStats,
-        fixed: Option<&FixedStates>,
+        fixed: &FixedStates,
         clock: (Instant, Duration),
         records: &mut Records,
         status: &Publisher<Ipc, LearnerStatus, ()>,
@@ -503,7 +508,7 @@ impl Learner {
         &self,
         period: &mut Period,
         replay: &ReplayStats,
-        fixed: Option<&FixedStates>,
+        fixed: &FixedStates,
         started: Instant,
         data_wait: Duration,
     ) -> LearnerRecord {
@@ -518,7 +523,7 @@ impl Learner {
             loss: period.loss / n,
             mean_q: period.mean_q / n,
             grad_norm: period.grad_norm / n,
-            fixed_max_q: fixed.map(|(scans, state)| {
+            fixed_max_q: fixed.first.as_ref().map(|(scans, state)| {
                 f64::from(self.agent.mean_max_q(scans.clone(), state.clone()))
             }),
             pedestrians: self.state.pedestrians,
@@ -531,11 +536,18 @@ impl Learner {
             },
             ..LearnerRecord::default()
         };
-        if let Some(d) = fixed
-            .and_then(|(scans, state)| self.agent.policy_diagnostics(scans.clone(), state.clone()))
-        {
+        let diagnose = |states: Option<&States>| {
+            states.and_then(|(scans, state)| {
+                self.agent.policy_diagnostics(scans.clone(), state.clone())
+            })
+        };
+        if let Some(d) = diagnose(fixed.first.as_ref()) {
             record.goal_advantage = Some(f64::from(d.goal_advantage));
             record.action_gradient = Some(f64::from(d.action_gradient));
+        }
+        if let Some(d) = diagnose(fixed.near_goal.as_ref()) {
+            record.goal_advantage_near = Some(f64::from(d.goal_advantage));
+            record.action_gradient_near = Some(f64::from(d.action_gradient));
         }
         period.window.fill(&mut record);
         tracing::info!(
@@ -552,8 +564,59 @@ impl Learner {
     }
 }
 
-/// The states of the first sampled batch, on which the mean max-Q is followed (thesis Fig. 4.3).
-type FixedStates = (burn::prelude::Tensor<3>, burn::prelude::Tensor<2>);
+/// Scans and states of some sampled transitions.
+type States = (Tensor<3>, Tensor<2>);
+
+/// Within this distance of the waypoint a state joins the near-goal fixed states (greedy
+/// continuous policies stall there: RESULTS.md, TD3).
+const NEAR_GOAL: f64 = 3.0;
+
+/// The states the Q diagnostics are followed on: the first sampled batch's (thesis Fig. 4.3)
+/// and, for a continuous policy, a batch's worth of sampled states near the waypoint, gathered
+/// from the batches as they come (the first is mostly the start area).
+#[derive(Default)]
+struct FixedStates {
+    first: Option<States>,
+    near_goal: Option<States>,
+    /// Near-goal rows gathered so far, until there are a batch's worth.
+    gathering: Vec<States>,
+}
+
+impl FixedStates {
+    /// Takes what `batch` adds: its states if it is the first, its near-goal rows (`continuous`
+    /// only) while there are fewer than a batch's worth. `max_range` scales the state's first
+    /// entry (the goal distance) to metres.
+    fn gather(&mut self, batch: &DeviceBatch, max_range: f64, continuous: bool) {
+        self.first
+            .get_or_insert_with(|| (batch.scans.clone(), batch.state.clone()));
+        if !continuous || self.near_goal.is_some() {
+            return;
+        }
+        let have: usize = self.gathering.iter().map(|(_, s)| s.dims()[0]).sum();
+        let distance = batch.state.clone().narrow(1, 0, 1).into_data();
+        let rows: Vec<i64> = distance
+            .iter::<f32>()
+            .enumerate()
+            .filter(|(_, d)| f64::from(*d) * max_range < NEAR_GOAL)
+            .map(|(i, _)| i as i64)
+            .take(batch.len() - have)
+            .collect();
+        if rows.is_empty() {
+            return;
+        }
+        let found = rows.len();
+        let rows =
+            Tensor::<1, Int>::from_data(TensorData::new(rows, [found]), &batch.state.device());
+        self.gathering.push((
+            batch.scans.clone().select(0, rows.clone()),
+            batch.state.clone().select(0, rows),
+        ));
+        if have + found == batch.len() {
+            let (scans, states) = std::mem::take(&mut self.gathering).into_iter().unzip();
+            self.near_goal = Some((Tensor::cat(scans, 0), Tensor::cat(states, 0)));
+        }
+    }
+}
 
 /// What the loop writes as it goes: `metrics.jsonl` and the learning curves.
 struct Records {
@@ -588,5 +651,58 @@ impl Period {
         self.loss += f64::from(out.loss);
         self.mean_q += f64::from(out.mean_q);
         self.grad_norm += f64::from(out.grad_norm);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ddpg::tests::{tiny_batch, tiny_config};
+
+    /// The goal distances (metres, `max_range` 10) of `states`.
+    fn distances(states: &Tensor<2>) -> Vec<f64> {
+        states
+            .clone()
+            .narrow(1, 0, 1)
+            .into_data()
+            .iter::<f32>()
+            .map(|d| f64::from(d) * 10.0)
+            .collect()
+    }
+
+    #[test]
+    fn the_near_goal_states_are_a_batch_of_sampled_states_near_the_goal() {
+        let config = tiny_config("td3");
+        let mut fixed = FixedStates::default();
+        let mut expected = Vec::new();
+        for seed in 0.. {
+            let batch = tiny_batch(&config, 16, 1.0, seed);
+            fixed.gather(&batch, 10.0, true);
+            if fixed.near_goal.is_some() {
+                break;
+            }
+            expected.extend(
+                distances(&batch.state)
+                    .into_iter()
+                    .filter(|d| *d < NEAR_GOAL),
+            );
+            assert!(seed < 50, "never a batch's worth near the goal");
+        }
+        let (scans, state) = fixed.near_goal.as_ref().unwrap();
+        assert_eq!(scans.dims()[0], 16);
+        let near = distances(state);
+        assert_eq!(near.len(), 16);
+        assert!(near.iter().all(|d| *d < NEAR_GOAL), "{near:?}");
+        // In the order sampled, the earlier batches' rows first.
+        assert_eq!(near[..expected.len()], expected[..]);
+        let first = tiny_batch(&config, 16, 1.0, 0);
+        let (_, first_state) = fixed.first.as_ref().unwrap();
+        assert_eq!(distances(first_state), distances(&first.state));
+
+        let mut discrete = FixedStates::default();
+        for seed in 0..20 {
+            discrete.gather(&tiny_batch(&config, 16, 1.0, seed), 10.0, false);
+        }
+        assert!(discrete.near_goal.is_none() && discrete.gathering.is_empty());
     }
 }
