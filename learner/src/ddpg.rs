@@ -244,6 +244,8 @@ pub struct PolicyDiagnostics {
     pub goal_advantage: f32,
     /// Mean ‖∂Q(s, a)/∂a‖ at a = μ(s).
     pub action_gradient: f32,
+    /// Mean Q(s, μ(s)).
+    pub policy_value: f32,
 }
 
 /// [`PolicyDiagnostics`] of `actor` against `critic` on `scans`/`state`.
@@ -269,6 +271,7 @@ pub fn policy_diagnostics(
     let q_goal = plain.forward(scans.clone(), state.clone(), goal);
     let action = Tensor::from_inner(action).require_grad();
     let q = critic.forward(scans, state, action.clone());
+    let policy_value = q.clone().inner().mean().into_scalar::<f32>();
     let advantage = (q_goal - q.clone().inner()).mean().into_scalar::<f32>();
     let grads = q.sum().backward();
     let gradient = action.grad(&grads).map_or(0.0, |g| {
@@ -277,6 +280,7 @@ pub fn policy_diagnostics(
     PolicyDiagnostics {
         goal_advantage: advantage,
         action_gradient: gradient,
+        policy_value,
     }
 }
 
@@ -423,12 +427,13 @@ pub(crate) mod tests {
         );
         let state_values: Vec<f32> = state.clone().into_data().iter::<f32>().collect();
         let goal = state_values[1..3].to_vec();
-        let expected = q(goal) - q(mu);
+        let expected = q(goal) - q(mu.clone());
         assert!(
             (d.goal_advantage - expected).abs() <= 1e-5,
             "{} vs {expected}",
             d.goal_advantage
         );
+        assert!((d.policy_value - q(mu)).abs() <= 1e-5);
     }
 
     #[test]

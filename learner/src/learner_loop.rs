@@ -548,6 +548,7 @@ impl Learner {
         if let Some(d) = diagnose(fixed.near_goal.as_ref()) {
             record.goal_advantage_near = Some(f64::from(d.goal_advantage));
             record.action_gradient_near = Some(f64::from(d.action_gradient));
+            record.policy_value_near = Some(f64::from(d.policy_value));
         }
         period.window.fill(&mut record);
         tracing::info!(

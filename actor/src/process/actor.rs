@@ -25,7 +25,7 @@ use burn::prelude::*;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 
-use crate::policy::{LearnedNetwork, argmax};
+use crate::policy::{LearnedNetwork, SocialForceRobot, argmax};
 use crate::process::exploration::{ExplorationNoise, epsilon, noise_sigma};
 use crate::process::nstep::{Ending, NStepBuffer, Step};
 use crate::process::sender::TransitionSender;
@@ -108,6 +108,10 @@ pub struct Actor {
     episode: Vec<u64>,
     explore_rng: Vec<Rng>,
     noise: Vec<ExplorationNoise>,
+    /// Per environment: whether its episode is a demonstration (`ddpg.demonstrations`).
+    demonstrating: Vec<bool>,
+    /// The Social Force robot that drives demonstrations.
+    demonstrator: SocialForceRobot,
     nstep: Vec<NStepBuffer>,
     /// Transitions whose next observation is env i's current one, with Q(s, a): they get
     /// their priority from the next forward pass.
@@ -141,6 +145,8 @@ impl Actor {
                 };
                 k
             ],
+            demonstrating: vec![false; k],
+            demonstrator: SocialForceRobot::new(config),
             nstep: (0..k)
                 .map(|_| NStepBuffer::new(config.n_step(), config.gamma()))
                 .collect(),
@@ -177,6 +183,10 @@ impl Actor {
         self.envs[i].reset(derive(seed, Stream::Episode, &coords));
         self.explore_rng[i] = Rng::new(derive(seed, Stream::Exploration, &coords));
         self.noise[i].state = [0.0; ACTION_DIM];
+        let share = self.config.ddpg.demonstrations;
+        self.demonstrating[i] = matches!(self.network, LearnedNetwork::Policy(_))
+            && share > 0.0
+            && self.explore_rng[i].chance(share);
     }
 
     /// The crowd of the episode at `coords`: the current curriculum stage's, or, with
@@ -302,6 +312,19 @@ impl Actor {
                         argmax(row)
                     };
                     (grid.command(index), index as u32, row[index])
+                }
+                LearnedNetwork::Policy(_) if self.demonstrating[i] => {
+                    // Through the action space and back, so that the command is exactly the
+                    // transition's (projected) action.
+                    let action = self
+                        .demonstrator
+                        .act(&self.envs[i])
+                        .normalized(&self.config.robot);
+                    (
+                        Command::from_normalized(&action, &self.config.robot),
+                        NO_ACTION_INDEX,
+                        0.0,
+                    )
                 }
                 LearnedNetwork::Policy(_) => {
                     let action = self.noise[i].perturb(
@@ -615,5 +638,38 @@ mod tests {
         assert!((count(0) - 0.125).abs() < 0.02 && (count(5) - 0.125).abs() < 0.02);
         // The choice is the seed's: the same episodes get the same crowds.
         assert_eq!(seen, crowds(&actor));
+    }
+
+    #[test]
+    fn a_demonstrations_share_of_continuous_episodes_is_driven_by_the_social_force_robot() {
+        let demonstrating = |algorithm: &str, share: f64| -> Vec<bool> {
+            let mut config = Config::from_toml(
+                &format!("[run]\nalgorithm = \"{algorithm}\"\n[actor]\nenvs = 1\n"),
+                "test",
+            )
+            .unwrap();
+            config.ddpg.demonstrations = share;
+            let identity = ActorIdentity {
+                actor_id: 0,
+                actors: 1,
+                incarnation: 0,
+            };
+            let run_dir = RunDir::new(&std::env::temp_dir(), "demonstrations-test");
+            let mut actor = Actor::new(&config, identity, run_dir);
+            (0..2000)
+                .map(|e| {
+                    actor.episode[0] = e;
+                    actor.start_episode(0);
+                    actor.demonstrating[0]
+                })
+                .collect()
+        };
+        let td3 = demonstrating("td3", 0.3);
+        let share = td3.iter().filter(|&&d| d).count() as f64 / td3.len() as f64;
+        assert!((share - 0.3).abs() < 0.03, "{share}");
+        assert_eq!(td3, demonstrating("td3", 0.3), "the seed's choice");
+        assert!(!demonstrating("td3", 0.0).contains(&true));
+        // DQN's actions are the grid's: never a demonstration.
+        assert!(!demonstrating("dqn", 0.3).contains(&true));
     }
 }

@@ -150,6 +150,7 @@ pub struct DdpgConfig {
     pub noise_sigma_min: f64,
     pub noise_decay_steps: u64,
     pub ou_theta: f64,
+    pub demonstrations: f64,
 }
 
 impl DdpgConfig {
@@ -170,6 +171,7 @@ impl DdpgConfig {
         c.non_negative("noise_sigma", self.noise_sigma);
         c.non_negative("noise_sigma_min", self.noise_sigma_min);
         c.non_negative("ou_theta", self.ou_theta);
+        c.unit("demonstrations", self.demonstrations);
     }
 }
 

@@ -13,7 +13,7 @@
 //! | `losses/fixed_max_q` | learner | mean max_a Q(s, a) over a fixed set of states (thesis Fig. 4.3); DDPG/TD3: Q(s, μ(s)) |
 //! | `losses/goal_advantage` | learner | DDPG/TD3, on the fixed states: mean Q(s, a_goal) − Q(s, μ(s)), a_goal full speed at the goal |
 //! | `losses/action_gradient` | learner | DDPG/TD3, on the fixed states: mean ‖∂Q/∂a‖ at μ(s) |
-//! | `losses/goal_advantage_near`, `losses/action_gradient_near` | learner | DDPG/TD3: the same two on a batch of sampled states within 3 m of the waypoint (once that many have been sampled) |
+//! | `losses/goal_advantage_near`, `losses/action_gradient_near`, `losses/policy_value_near` | learner | DDPG/TD3: the same two, and the mean Q(s, μ(s)), on a batch of sampled states within 3 m of the waypoint (once that many have been sampled) |
 //! | `charts/*_rate` | learner | share of the period's episodes that ended in success / person collision / wall collision / timeout |
 //! | `charts/mean_return` | learner | mean undiscounted return of the period's episodes |
 //! | `charts/discomfort` | learner | share of the period's steps with a person within the discomfort distance |
@@ -105,6 +105,13 @@ pub struct LearnerRecord {
         skip_serializing_if = "Option::is_none"
     )]
     pub action_gradient_near: Option<f64>,
+    /// DDPG/TD3: mean Q(s, μ(s)) over the fixed states near the goal.
+    #[serde(
+        rename = "losses/policy_value_near",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub policy_value_near: Option<f64>,
     /// Episodes finished in the period.
     #[serde(rename = "charts/episodes_in_period")]
     pub episodes_in_period: u64,
