@@ -16,6 +16,8 @@
 //!    they hold no critic, so new transitions take the replay's maximum).
 //! 2. Exploration noise (Gaussian or Ornstein–Uhlenbeck, `ddpg.noise`) is added on the actors.
 //! 3. No L2 weight decay on the critic; gradients clipped by their global norm instead.
+//! 4. The actor's loss adds a small penalty on μ's values before its tanh
+//!    (`ddpg.pre_activation_weight`), so that the tanh cannot saturate (see [`actor_step`]).
 //!
 //! The critic and actor steps are shared with TD3 (`td3.rs`).
 
@@ -76,21 +78,30 @@ pub fn critic_step(
     (critic, step)
 }
 
-/// An actor step: ascend Q(s, μ(s)), the loss −mean Q(s, μ(s)), on the batch's pieces at
-/// once. The critic is a plain copy: the gradient reaches the action through its weights
-/// without computing its own gradients.
+/// An actor step: ascend Q(s, μ(s)), on the loss mean(−Q(s, μ(s)) + λ‖z(s)‖²), z μ's values
+/// before its tanh and λ `pre_activation_weight`, on the batch's pieces at once. The penalty
+/// (rlkit's `policy_pre_activation_weight`) keeps the tanh from saturating: a saturated μ
+/// outputs a corner of the action square whatever the state, and the critic's gradient no
+/// longer reaches through the flat tanh to move it (RESULTS.md, TD3). The critic is a plain
+/// copy: the gradient reaches the action through its weights without computing its own.
 pub fn actor_step(
     actor: PolicyNetwork,
     optimizer: &mut Adam,
     critic: &CriticNetwork,
     batch: &DeviceBatch,
+    pre_activation_weight: f64,
 ) -> PolicyNetwork {
     let critic = critic.valid();
     let n = batch.len() as f64;
     let (grads, _, _) = gradients_by_parts(&actor, batch, |actor, piece, _| {
-        let action = actor.forward(piece.scans.clone(), piece.state.clone());
+        let (action, pre_activation) =
+            actor.forward_with_pre_activation(piece.scans.clone(), piece.state.clone());
         let q = critic.forward(piece.scans.clone(), piece.state.clone(), action);
-        (q.sum().div_scalar(-n), ())
+        let penalty = pre_activation
+            .square()
+            .sum()
+            .mul_scalar(pre_activation_weight);
+        ((penalty - q.sum()).div_scalar(n), ())
     });
     optimizer.step(actor, grads).0
 }
@@ -165,6 +176,7 @@ impl Ddpg {
             &mut self.actor_optimizer,
             &self.critic,
             batch,
+            self.config.pre_activation_weight,
         );
 
         // 5. Soft target updates.
@@ -246,7 +258,13 @@ pub struct PolicyDiagnostics {
     pub action_gradient: f32,
     /// Mean Q(s, μ(s)).
     pub policy_value: f32,
+    /// Share of μ's output components whose tanh is saturated (|tanh z| > 0.99, where its slope
+    /// is under 0.02).
+    pub saturation: f32,
 }
+
+/// |z| beyond which tanh z is saturated: |tanh z| > 0.99.
+const SATURATED: f32 = 2.647;
 
 /// [`PolicyDiagnostics`] of `actor` against `critic` on `scans`/`state`.
 pub fn policy_diagnostics(
@@ -255,8 +273,18 @@ pub fn policy_diagnostics(
     scans: Tensor<3>,
     state: Tensor<2>,
 ) -> PolicyDiagnostics {
-    let action = actor.valid().forward(scans.clone(), state.clone()).inner();
+    let (action, pre_activation) = actor
+        .valid()
+        .forward_with_pre_activation(scans.clone(), state.clone());
+    let action = action.inner();
     let [rows, dims] = action.dims();
+    let saturation = pre_activation
+        .inner()
+        .abs()
+        .greater_elem(SATURATED)
+        .float()
+        .mean()
+        .into_scalar::<f32>();
     // The goal bearing (cos, sin) is the state's second and third entry; a turn rate, if μ has
     // one, is 0.
     let bearing = state.clone().inner().narrow(1, 1, 2);
@@ -281,6 +309,7 @@ pub fn policy_diagnostics(
         goal_advantage: advantage,
         action_gradient: gradient,
         policy_value,
+        saturation,
     }
 }
 
@@ -434,6 +463,43 @@ pub(crate) mod tests {
             d.goal_advantage
         );
         assert!((d.policy_value - q(mu)).abs() <= 1e-5);
+    }
+
+    #[test]
+    fn the_pre_activation_penalty_pulls_a_saturated_policy_back() {
+        // μ's output layer drawn in ±30, so that its tanh is flat on most of the batch, where
+        // the critic's gradient no longer reaches through it; the penalty must pull μ back.
+        let mut config = tiny_config("ddpg");
+        config.ddpg.actor_learning_rate = 0.5;
+        let device = training_device(Backend::Flex);
+        let batch = tiny_batch(&config, 16, 1.0, 31);
+        let saturation_after = |weight: f64| {
+            let mut rng = Rng::new(30);
+            let mut actor =
+                new_policy(&config, &device, &mut rng).with_small_output(&mut rng, 30.0);
+            let critic = new_critic(&config, &device, &mut rng);
+            let saturation = |actor: &PolicyNetwork| {
+                policy_diagnostics(actor, &critic, batch.scans.clone(), batch.state.clone())
+                    .saturation
+            };
+            let before = saturation(&actor);
+            let mut optimizer = actor_adam(&config.ddpg);
+            for _ in 0..200 {
+                actor = actor_step(actor, &mut optimizer, &critic, &batch, weight);
+            }
+            (before, saturation(&actor))
+        };
+        let (before, without) = saturation_after(0.0);
+        let (_, with) = saturation_after(1e-3);
+        assert!(before >= 0.5, "saturated to begin with: {before}");
+        assert!(
+            without >= before - 0.1,
+            "the critic alone: {before} → {without}"
+        );
+        assert!(
+            with <= 0.1,
+            "the penalty pulls μ off the flat tanh: {before} → {with}"
+        );
     }
 
     #[test]

@@ -499,7 +499,7 @@ impl Learner {
         let record = self.learner_record(period, replay, fixed, clock.0, clock.1);
         records.plots.add_learner(&record);
         self.send_status(status, &record);
-        records.metrics.write(&Record::Learner(record))?;
+        records.metrics.write(&Record::Learner(Box::new(record)))?;
         records.metrics.flush()?;
         Ok(())
     }
@@ -544,6 +544,7 @@ impl Learner {
         if let Some(d) = diagnose(fixed.first.as_ref()) {
             record.goal_advantage = Some(f64::from(d.goal_advantage));
             record.action_gradient = Some(f64::from(d.action_gradient));
+            record.saturation = Some(f64::from(d.saturation));
         }
         if let Some(d) = diagnose(fixed.near_goal.as_ref()) {
             record.goal_advantage_near = Some(f64::from(d.goal_advantage));

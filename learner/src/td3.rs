@@ -12,7 +12,7 @@
 //!
 //! As in `ddpg.rs` (whose critic and actor steps this shares): n-step returns, prioritized
 //! replay (the new priority is |y − Q₁(s, a)|), exploration noise on the actors, gradient-norm
-//! clipping. The smoothing noise is drawn from the learner's own generator, seeded from the
+//! clipping, the penalty on μ's pre-activations in the actor's loss. The smoothing noise is drawn from the learner's own generator, seeded from the
 //! run seed and kept in checkpoints, so lockstep runs stay byte-identical.
 
 use burn::prelude::*;
@@ -142,6 +142,7 @@ impl Td3 {
                 &mut self.actor_optimizer,
                 &self.critics[0],
                 batch,
+                c.pre_activation_weight,
             );
             self.actor_target = soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau);
             for (target, critic) in self.critic_targets.iter_mut().zip(&self.critics) {

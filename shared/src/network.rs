@@ -281,8 +281,23 @@ impl PolicyNetwork {
     /// Scans and state → action `[batch, action_dim]`, already projected onto what the robot
     /// executes ([`project_actions`]): the critic scores exactly these actions.
     pub fn forward(&self, scans: Tensor<3>, state: Tensor<2>) -> Tensor<2> {
+        self.forward_with_pre_activation(scans, state).0
+    }
+
+    /// [`Self::forward`], and the output layer's values before the tanh, `[batch, action_dim]`:
+    /// where they are large the tanh is flat and the actor's gradient vanishes (the actor step
+    /// penalises them, `ddpg.pre_activation_weight`).
+    pub fn forward_with_pre_activation(
+        &self,
+        scans: Tensor<3>,
+        state: Tensor<2>,
+    ) -> (Tensor<2>, Tensor<2>) {
         let features = Tensor::cat(vec![self.trunk.forward(scans), state], 1);
-        project_actions(tanh(self.output.forward(self.dense.forward(features))))
+        let pre_activation = self.output.forward(self.dense.forward(features));
+        (
+            project_actions(tanh(pre_activation.clone())),
+            pre_activation,
+        )
     }
 
     /// Re-draws the output layer uniform in ±`bound` (Lillicrap et al.: 3e-3, so the first

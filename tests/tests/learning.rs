@@ -106,7 +106,6 @@ fn dqn_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
 }
 
 #[test]
-#[ignore = "DDPG with its defaults: greedy 1.00 / 1.00 / 0.54 on seeds 1-3 after 360 rounds (random 0.22; release, by hand, 2026-12-16): seed 3 is short of random + 0.4; run with --ignored"]
 fn ddpg_learns_the_empty_hallway_on_seeds_1_to_3_and_beats_random() {
     learns_on_every_seed("ddpg", 360);
 }

@@ -151,6 +151,7 @@ pub struct DdpgConfig {
     pub noise_decay_steps: u64,
     pub ou_theta: f64,
     pub demonstrations: f64,
+    pub pre_activation_weight: f64,
 }
 
 impl DdpgConfig {
@@ -172,6 +173,7 @@ impl DdpgConfig {
         c.non_negative("noise_sigma_min", self.noise_sigma_min);
         c.non_negative("ou_theta", self.ou_theta);
         c.unit("demonstrations", self.demonstrations);
+        c.non_negative("pre_activation_weight", self.pre_activation_weight);
     }
 }
 

@@ -13,6 +13,7 @@
 //! | `losses/fixed_max_q` | learner | mean max_a Q(s, a) over a fixed set of states (thesis Fig. 4.3); DDPG/TD3: Q(s, μ(s)) |
 //! | `losses/goal_advantage` | learner | DDPG/TD3, on the fixed states: mean Q(s, a_goal) − Q(s, μ(s)), a_goal full speed at the goal |
 //! | `losses/action_gradient` | learner | DDPG/TD3, on the fixed states: mean ‖∂Q/∂a‖ at μ(s) |
+//! | `losses/saturation` | learner | DDPG/TD3, on the fixed states: share of μ's output components whose tanh is saturated (\|tanh z\| > 0.99) |
 //! | `losses/goal_advantage_near`, `losses/action_gradient_near`, `losses/policy_value_near` | learner | DDPG/TD3: the same two, and the mean Q(s, μ(s)), on a batch of sampled states within 3 m of the waypoint (once that many have been sampled) |
 //! | `charts/*_rate` | learner | share of the period's episodes that ended in success / person collision / wall collision / timeout |
 //! | `charts/mean_return` | learner | mean undiscounted return of the period's episodes |
@@ -35,8 +36,8 @@ use serde::{Deserialize, Deserializer, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Record {
-    /// The learner's report of one period.
-    Learner(LearnerRecord),
+    /// The learner's report of one period (boxed: it is several times the size of the others).
+    Learner(Box<LearnerRecord>),
     /// One greedy evaluation.
     Eval(EvalRecord),
     /// One finished episode of an actor.
@@ -91,6 +92,14 @@ pub struct LearnerRecord {
         skip_serializing_if = "Option::is_none"
     )]
     pub action_gradient: Option<f64>,
+    /// DDPG/TD3: share of μ's output components saturated (|tanh z| > 0.99) on the fixed
+    /// states.
+    #[serde(
+        rename = "losses/saturation",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub saturation: Option<f64>,
     /// DDPG/TD3: the goal advantage over the fixed states near the goal.
     #[serde(
         rename = "losses/goal_advantage_near",
@@ -263,12 +272,12 @@ mod tests {
 
     #[test]
     fn records_keep_their_keys_and_a_nan_loss_reads_back_as_nan() {
-        let record = Record::Learner(LearnerRecord {
+        let record = Record::Learner(Box::new(LearnerRecord {
             updates: 5,
             loss: f64::NAN,
             replay_size: Some(9),
             ..LearnerRecord::default()
-        });
+        }));
         let line = serde_json::to_string(&record).unwrap();
         assert!(line.contains(r#""kind":"learner""#), "{line}");
         assert!(line.contains(r#""losses/loss":null"#), "{line}");
