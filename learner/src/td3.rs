@@ -12,8 +12,9 @@
 //!
 //! As in `ddpg.rs` (whose critic and actor steps this shares): n-step returns, prioritized
 //! replay (the new priority is |y − Q₁(s, a)|), exploration noise on the actors, gradient-norm
-//! clipping, the penalty on μ's pre-activations in the actor's loss. The smoothing noise is drawn from the learner's own generator, seeded from the
-//! run seed and kept in checkpoints, so lockstep runs stay byte-identical.
+//! clipping, the penalty on μ's pre-activations in the actor's loss. The smoothing noise is
+//! drawn from the learner's own generator, seeded from the run seed and kept in checkpoints, so
+//! lockstep runs stay byte-identical.
 
 use burn::prelude::*;
 
