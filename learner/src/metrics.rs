@@ -71,14 +71,15 @@ pub fn episode_record(e: &EpisodeStats) -> EpisodeRecord {
     }
 }
 
-/// The record of one greedy evaluation.
+/// The record of one greedy evaluation. Its success rate is the exact count's share (45 of 50
+/// sent as an f32 share reads 0.89999998, short of the 90 % a reader of the record looks for).
 pub fn eval_record(r: &EvaluationResult) -> EvalRecord {
     EvalRecord {
         updates: r.updates,
         weights_version: r.weights_version,
         episodes: r.episodes,
         pedestrians: r.pedestrians,
-        success_rate: f64::from(r.success_rate),
+        success_rate: f64::from(r.successes) / f64::from(r.episodes.max(1)),
         person_collision_rate: f64::from(r.person_collision_rate),
         wall_collision_rate: f64::from(r.wall_collision_rate),
         timeout_rate: f64::from(r.timeout_rate),
@@ -145,5 +146,22 @@ impl EpisodeWindow {
         record.discomfort = self.discomfort_steps as f64 / self.steps.max(1) as f64;
         record.exploration = self.exploration / n;
         record.weight_lag = self.lag / n;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_evaluation_record_holds_the_exact_success_share() {
+        let result = EvaluationResult {
+            episodes: 50,
+            successes: 45,
+            success_rate: 45.0 / 50.0,
+            ..EvaluationResult::default()
+        };
+        assert!(f64::from(result.success_rate) < 0.9);
+        assert_eq!(eval_record(&result).success_rate, 0.9);
     }
 }
