@@ -2,7 +2,7 @@
 //!
 //! The metrics are CrowdNav's (success, collision and timeout rates, time to goal, discomfort
 //! frequency within 0.2 m and the mean gap then, minimum gap, path length), ours (discomfort
-//! within the reward's discomfort distance) and the thesis's (mean return), with person
+//! within 0.5 m, `DISCOMFORT_DISTANCE`) and the thesis's (mean return), with person
 //! collisions split into robot-at-fault and struck-from-behind. Episode i is seeded by (seed, i) alone and
 //! results are gathered by index, so the table does not depend on how many threads ran it.
 

@@ -302,8 +302,8 @@ fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> S
         "## Results table\n\n`supervisor results --algorithms {} --seeds {} --duration {} \
          --episodes {} --eval-seed {}` ({} actors per run; {} cores). Rates in %, with 95 % \
          confidence intervals (Wilson); time to goal in s over successes (bootstrap interval); \
-         discomfort: share of steps with a person within the reward's discomfort distance \
-         ({} m); CrowdNav's: within 0.2 m.\n\n",
+         discomfort: share of steps with a person within {} m (edge to edge); CrowdNav's: \
+         within 0.2 m.\n\n",
         plan.algorithms
             .iter()
             .map(|a| name(*a))
@@ -319,7 +319,7 @@ fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> S
         plan.eval_seed,
         plan.base.actors,
         std::thread::available_parallelism().map_or(1, |n| n.get()),
-        plan.base.config.reward.discomfort_distance,
+        throng_shared::run::DISCOMFORT_DISTANCE,
     );
     for (s, setting) in SETTINGS.iter().enumerate() {
         md.push_str(&format!("### {}\n\n", setting.title));

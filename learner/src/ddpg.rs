@@ -18,6 +18,8 @@
 //! 3. No L2 weight decay on the critic; gradients clipped by their global norm instead.
 //! 4. The actor's loss adds a small penalty on μ's values before its tanh
 //!    (`ddpg.pre_activation_weight`), so that the tanh cannot saturate (see [`actor_step`]).
+//! 5. Q'(s', μ'(s')) is capped at the most a return from s' can pay ([`ReturnCap`]), so that the
+//!    single critic's overestimation cannot feed on itself.
 //!
 //! The critic and actor steps are shared with TD3 (`td3.rs`).
 
@@ -47,6 +49,46 @@ pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetw
         rng,
     )
     .with_small_output(rng, config.ddpg.output_init)
+}
+
+/// The most a return from a state can pay (`ddpg.return_cap`): the arrival bonus and the
+/// progress price of the whole distance d left to the waypoint. The discounted progress
+/// telescopes, Σ γ^t p (d_t − d_{t+1}) = p d_0 − p Σ_{t≥1} (γ^{t−1} − γ^t) d_t − … ≤ p d_0, and
+/// every other term (time, discomfort, collisions) is a cost, as the config checks. A target
+/// above it is an overestimate by construction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReturnCap {
+    arrival: f64,
+    /// progress · max_range: the state's first entry is the distance over the laser's range.
+    per_distance_feature: f64,
+}
+
+impl ReturnCap {
+    /// The cap of `config`'s reward, if `ddpg.return_cap` asks for one.
+    pub fn new(config: &Config) -> Option<Self> {
+        config.ddpg.return_cap.then(|| Self {
+            arrival: config.reward.arrival.max(0.0),
+            per_distance_feature: config.reward.progress * config.laser.max_range,
+        })
+    }
+
+    /// `next_q` `[B, 1]`, each row capped at the most a return from that row of `next_state`
+    /// `[B, STATE_DIM]` can pay.
+    pub fn apply(&self, next_q: Tensor<2>, next_state: Tensor<2>) -> Tensor<2> {
+        let cap = next_state
+            .narrow(1, 0, 1)
+            .mul_scalar(self.per_distance_feature)
+            .add_scalar(self.arrival);
+        next_q.min_pair(cap)
+    }
+}
+
+/// `next_q` capped by `cap`, if there is one.
+pub fn capped(cap: Option<ReturnCap>, next_q: Tensor<2>, next_state: Tensor<2>) -> Tensor<2> {
+    match cap {
+        Some(cap) => cap.apply(next_q, next_state),
+        None => next_q,
+    }
 }
 
 /// A critic step toward the target `y` `[B, 1]`: the importance-weighted squared error
@@ -125,6 +167,7 @@ pub struct Ddpg {
     critic_target: CriticNetwork,
     actor_optimizer: Adam,
     critic_optimizer: Adam,
+    return_cap: Option<ReturnCap>,
     updates: u64,
 }
 
@@ -141,6 +184,7 @@ impl Ddpg {
             critic,
             actor_optimizer: actor_adam(&config.ddpg),
             critic_optimizer: critic_adam(&config.ddpg),
+            return_cap: ReturnCap::new(config),
             updates: 0,
         }
     }
@@ -153,8 +197,9 @@ impl Ddpg {
     /// One update on `batch` (see the module docs). The loss reported is the critic's.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
-        // 2. y = R + γ^k Q'(s', μ'(s')), on the batch's pieces at once.
+        // 2. y = R + γ^k Q'(s', μ'(s')), Q' capped, on the batch's pieces at once.
         let (actor_target, critic_target) = (&self.actor_target, &self.critic_target);
+        let return_cap = self.return_cap;
         let y = map_parts(batch, |piece, _| {
             let next_action =
                 actor_target.forward(piece.next_scans.clone(), piece.next_state.clone());
@@ -163,6 +208,7 @@ impl Ddpg {
                 piece.next_state.clone(),
                 next_action,
             );
+            let next_q = capped(return_cap, next_q, piece.next_state.clone());
             piece.reward.clone() + piece.discount.clone() * next_q
         });
 
@@ -320,7 +366,7 @@ pub(crate) mod tests {
     use crate::optim::training_device;
     use throng_shared::config::Backend;
     use throng_shared::weights::flatten;
-    use throng_shared::wire::{NO_ACTION_INDEX, SampledTransition, Transition};
+    use throng_shared::wire::{NO_ACTION_INDEX, STATE_DIM, SampledTransition, Transition};
 
     /// A tiny continuous-action configuration (90 beams, 4/6 channels, 16 hidden).
     pub(crate) fn tiny_config(algorithm: &str) -> Config {
@@ -366,6 +412,22 @@ pub(crate) mod tests {
         let mut host = HostBatch::new(config);
         host.fill(&items);
         host.to_device(&training_device(Backend::Flex))
+    }
+
+    #[test]
+    fn the_return_cap_holds_a_target_to_what_the_distance_left_can_pay() {
+        let mut config = tiny_config("ddpg");
+        let device = training_device(Backend::Flex);
+        let cap = ReturnCap::new(&config).expect("on by default");
+        // Distance features 0.5 and 1.6 of the 10 m range: 15 + 5 = 20 and 15 + 16 = 31.
+        let mut state = vec![0.0_f32; 2 * STATE_DIM];
+        (state[0], state[STATE_DIM]) = (0.5, 1.6);
+        let state = Tensor::<2>::from_data(TensorData::new(state, [2, STATE_DIM]), &device);
+        let next_q = Tensor::<2>::from_data(TensorData::new(vec![25.0_f32, 10.0], [2, 1]), &device);
+        let values: Vec<f32> = cap.apply(next_q, state).into_data().iter::<f32>().collect();
+        assert_eq!(values, vec![20.0, 10.0]);
+        config.ddpg.return_cap = false;
+        assert_eq!(ReturnCap::new(&config), None);
     }
 
     #[test]

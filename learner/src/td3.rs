@@ -12,17 +12,18 @@
 //!
 //! As in `ddpg.rs` (whose critic and actor steps this shares): n-step returns, prioritized
 //! replay (the new priority is |y − Q₁(s, a)|), exploration noise on the actors, gradient-norm
-//! clipping, the penalty on μ's pre-activations in the actor's loss. The smoothing noise is
-//! drawn from the learner's own generator, seeded from the run seed and kept in checkpoints, so
-//! lockstep runs stay byte-identical.
+//! clipping, the penalty on μ's pre-activations in the actor's loss, the cap on the target
+//! critics' values (`ReturnCap`). The smoothing noise is drawn from the learner's own
+//! generator, seeded from the run seed and kept in checkpoints, so lockstep runs stay
+//! byte-identical.
 
 use burn::prelude::*;
 
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::ddpg::{
-    PolicyDiagnostics, actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy,
-    new_critic, new_policy, policy_diagnostics,
+    PolicyDiagnostics, ReturnCap, actor_adam, actor_step, capped, critic_adam, critic_step,
+    mean_q_of_policy, new_critic, new_policy, policy_diagnostics,
 };
 use crate::dqn::UpdateOutput;
 use crate::optim::{Adam, map_parts, soft_update};
@@ -57,6 +58,7 @@ pub struct Td3 {
     critic_optimizers: [Adam; 2],
     /// Draws the target-policy smoothing noise.
     rng: Rng,
+    return_cap: Option<ReturnCap>,
     updates: u64,
 }
 
@@ -78,6 +80,7 @@ impl Td3 {
             actor_optimizer: actor_adam(&config.ddpg),
             critic_optimizers: [critic_adam(&config.ddpg), critic_adam(&config.ddpg)],
             rng: Rng::new(derive(config.run.seed, Stream::TargetSmoothing, &[])),
+            return_cap: ReturnCap::new(config),
             updates: 0,
         }
     }
@@ -102,20 +105,21 @@ impl Td3 {
         // 2. ã = project(μ'(s') + clip(ε, −c, c)), the noise drawn for the whole batch.
         let noise = self.smoothing_noise(&batch.action);
         let (actor_target, critic_targets) = (&self.actor_target, &self.critic_targets);
-        let clip = self.td3.noise_clip;
+        let (clip, return_cap) = (self.td3.noise_clip, self.return_cap);
         let y = map_parts(batch, |piece, start| {
             let next_action =
                 actor_target.forward(piece.next_scans.clone(), piece.next_state.clone());
             let noise = noise.clone().narrow(0, start, piece.len());
             let next_action = smoothed_target_action(next_action, noise, clip);
 
-            // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)).
+            // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)), each Q'ᵢ capped.
             let [next_q1, next_q2] = critic_targets.each_ref().map(|target| {
-                target.forward(
+                let next_q = target.forward(
                     piece.next_scans.clone(),
                     piece.next_state.clone(),
                     next_action.clone(),
-                )
+                );
+                capped(return_cap, next_q, piece.next_state.clone())
             });
             twin_target(
                 piece.reward.clone(),

@@ -234,7 +234,7 @@ pub struct EpisodeStats {
     pub path_length: f32,
     /// Smallest edge-to-edge gap to any person over the episode (metres; max range if none).
     pub min_gap: f32,
-    /// Steps with a person's edge within the discomfort distance of the robot's.
+    /// Steps with a person's edge within `run::DISCOMFORT_DISTANCE` of the robot's.
     pub discomfort_steps: u32,
     /// Pedestrians in the scenario.
     pub pedestrians: u32,
@@ -430,7 +430,7 @@ pub struct EvaluationResult {
     pub timeout_rate: f32,
     /// Mean undiscounted return.
     pub mean_return: f32,
-    /// Share of steps with a person within the discomfort distance.
+    /// Share of steps with a person within `run::DISCOMFORT_DISTANCE`.
     pub discomfort: f32,
     /// Mean |Q(s, a) − discounted return from s| over the steps (thesis Fig. 4.4); negative
     /// when the policy has no Q-values (DDPG's actor).

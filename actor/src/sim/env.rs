@@ -12,6 +12,7 @@ use crate::sim::reward::{StepEvents, reward};
 use crate::sim::robot::{Command, Robot};
 use crate::sim::scenario::Scenario;
 use throng_shared::config::{Config, EpisodeConfig, RewardConfig};
+use throng_shared::run::DISCOMFORT_DISTANCE;
 use throng_shared::seed::{Rng, mix64};
 use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM};
 
@@ -64,7 +65,7 @@ pub struct EpisodeSummary {
     pub path_length: f64,
     /// Smallest edge-to-edge gap to a person (infinite with nobody around).
     pub min_gap: f64,
-    /// Steps with a person within the discomfort distance.
+    /// Steps with a person within [`DISCOMFORT_DISTANCE`] (not the reward's distance).
     pub discomfort_steps: u32,
     /// Steps with a person within CrowdNav's discomfort distance, [`DANGER_DISTANCE`].
     pub danger_steps: u32,
@@ -214,7 +215,7 @@ impl Env {
         s.total_reward += r;
         s.path_length += (self.robot.position - before).norm();
         s.min_gap = s.min_gap.min(min_gap);
-        if min_gap < self.reward.discomfort_distance {
+        if min_gap < DISCOMFORT_DISTANCE {
             s.discomfort_steps += 1;
         }
         if min_gap < DANGER_DISTANCE {
@@ -499,6 +500,22 @@ mod tests {
         );
         assert!(!outcomes.contains(&Outcome::WallCollision), "{outcomes:?}");
         assert!(!outcomes.contains(&Outcome::Success), "{outcomes:?}");
+    }
+
+    #[test]
+    fn discomfort_steps_count_within_half_a_metre_whatever_the_rewards_distance() {
+        let summary = |distance: f64| {
+            let mut config = Config::default();
+            config.reward.discomfort_distance = distance;
+            let mut env = Env::new(&config);
+            run(&mut env, 7, Command::default(), 1000);
+            *env.summary()
+        };
+        let (default, wider) = (summary(0.5), summary(2.0));
+        assert!(default.discomfort_steps > 0, "{default:?}");
+        assert_eq!(default.discomfort_steps, wider.discomfort_steps);
+        // The wider penalty is paid, the yardstick stays.
+        assert!(wider.total_reward < default.total_reward);
     }
 
     #[test]

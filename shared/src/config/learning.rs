@@ -152,6 +152,7 @@ pub struct DdpgConfig {
     pub ou_theta: f64,
     pub demonstrations: f64,
     pub pre_activation_weight: f64,
+    pub return_cap: bool,
 }
 
 impl DdpgConfig {

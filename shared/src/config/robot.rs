@@ -146,6 +146,13 @@ impl RewardConfig {
         c.require("wall_collision", self.wall_collision < 0.0, penalty);
         c.non_negative("discomfort_distance", self.discomfort_distance);
         c.non_negative("discomfort_weight", self.discomfort_weight);
+        // The critics' return cap (`ddpg.return_cap`) counts on progress and time being priced so.
+        c.non_negative("progress", self.progress);
+        c.require(
+            "time_penalty",
+            self.time_penalty <= 0.0,
+            "must not be positive (a reward for waiting)",
+        );
     }
 }
 

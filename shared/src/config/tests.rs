@@ -110,6 +110,8 @@ fn impossible_scenarios_are_refused_naming_the_field() {
             "[[curriculum.stages]]\npedestrians = 0\nsuccess = 2.0\n",
             "curriculum.stages[0].success",
         ),
+        // A reward for waiting would break the critics' return cap.
+        ("[reward]\ntime_penalty = 0.1\n", "reward.time_penalty"),
     ];
     for (text, key) in cases {
         let err = Config::from_toml(text, "user.toml").unwrap_err();

@@ -17,7 +17,7 @@
 //! | `losses/goal_advantage_near`, `losses/action_gradient_near`, `losses/policy_value_near` | learner | DDPG/TD3: the same two, and the mean Q(s, μ(s)), on a batch of sampled states within 3 m of the waypoint (once that many have been sampled) |
 //! | `charts/*_rate` | learner | share of the period's episodes that ended in success / person collision / wall collision / timeout |
 //! | `charts/mean_return` | learner | mean undiscounted return of the period's episodes |
-//! | `charts/discomfort` | learner | share of the period's steps with a person within the discomfort distance |
+//! | `charts/discomfort` | learner | share of the period's steps with a person within `DISCOMFORT_DISTANCE` |
 //! | `charts/exploration` | learner | mean ε (DQN) or noise σ (DDPG/TD3) of the period's episodes |
 //! | `charts/pedestrians` | learner | the curriculum's current crowd size |
 //! | `actor/weight_lag` | learner | mean versions between the learner's newest weights and the ones that acted |
@@ -31,6 +31,12 @@
 use std::path::Path;
 
 use serde::{Deserialize, Deserializer, Serialize};
+
+/// The discomfort frequency's distance (edge to edge): the steps with a person closer than this
+/// are its discomfort steps. Fixed, not the reward's `discomfort_distance` (0.5 m by default), so
+/// that a policy trained with a penalty that starts further out is measured on the same yardstick
+/// as every other policy and the Social Force robot.
+pub const DISCOMFORT_DISTANCE: f64 = 0.5;
 
 /// One line of `metrics.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -142,7 +148,7 @@ pub struct LearnerRecord {
     /// Their mean undiscounted return.
     #[serde(rename = "charts/mean_return")]
     pub mean_return: f64,
-    /// Share of their steps with a person within the discomfort distance.
+    /// Share of their steps with a person within `DISCOMFORT_DISTANCE`.
     #[serde(rename = "charts/discomfort")]
     pub discomfort: f64,
     /// Their mean ε or noise σ.
@@ -206,7 +212,7 @@ pub struct EvalRecord {
     /// Mean undiscounted return.
     #[serde(rename = "eval/mean_return")]
     pub mean_return: f64,
-    /// Share of steps with a person within the discomfort distance.
+    /// Share of steps with a person within `DISCOMFORT_DISTANCE`.
     #[serde(rename = "eval/discomfort")]
     pub discomfort: f64,
     /// Mean |Q(s, a) − discounted return| (none when the policy has no Q values).
@@ -242,7 +248,7 @@ pub struct EpisodeRecord {
     pub path_length: f64,
     /// Smallest edge gap to a person.
     pub min_gap: f64,
-    /// Steps with a person within the discomfort distance.
+    /// Steps with a person within `DISCOMFORT_DISTANCE`.
     pub discomfort_steps: u32,
     /// Pedestrians in it.
     pub pedestrians: u32,

@@ -19,7 +19,9 @@ pub mod checkpoint;
 mod metrics;
 mod report;
 
-pub use metrics::{EpisodeRecord, EvalRecord, LearnerRecord, Record, WallClock, read_metrics};
+pub use metrics::{
+    DISCOMFORT_DISTANCE, EpisodeRecord, EvalRecord, LearnerRecord, Record, WallClock, read_metrics,
+};
 pub use report::{
     ActorReport, EvalSummary, LearnerReport, ReplayReport, Report, Role, RunFileError,
 };

@@ -163,7 +163,7 @@ pub struct EvalSummary {
     pub mean_time_to_goal_ci95: Option<[f64; 2]>,
     /// Mean undiscounted return.
     pub mean_return: f64,
-    /// Share of all steps with a person's edge within the discomfort distance.
+    /// Share of all steps with a person's edge within `DISCOMFORT_DISTANCE`.
     pub discomfort_frequency: f64,
     /// CrowdNav's discomfort: the share of all steps with a person's edge within 0.2 m.
     pub danger_frequency: f64,
