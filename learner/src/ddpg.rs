@@ -430,6 +430,88 @@ pub(crate) mod tests {
         assert_eq!(ReturnCap::new(&config), None);
     }
 
+    /// Row by row, the |y − Q(s, a)| an update must report for target critic values `next_q`
+    /// `[B, 1]` (TD3: each twin's) and critic values `q`: y = R + γ^k · min(Q', cap), the cap
+    /// worked out here from the distance feature of s', or y = R + γ^k · Q' with the cap off;
+    /// and in how many rows Q' is above the cap (with the cap off too).
+    pub(crate) fn expected_priorities(
+        config: &Config,
+        batch: &DeviceBatch,
+        next_q: &[Tensor<2>],
+        q: Tensor<2>,
+    ) -> (Vec<f32>, usize) {
+        let rows = |x: Tensor<2>| x.into_data().iter::<f32>().collect::<Vec<f32>>();
+        let next_state = rows(batch.next_state.clone());
+        let (reward, discount, q) = (
+            rows(batch.reward.clone()),
+            rows(batch.discount.clone()),
+            rows(q),
+        );
+        let next_q: Vec<Vec<f32>> = next_q.iter().cloned().map(rows).collect();
+        let mut above = 0;
+        let priorities = (0..q.len())
+            .map(|i| {
+                let cap = config.reward.arrival
+                    + config.reward.progress
+                        * config.laser.max_range
+                        * f64::from(next_state[i * STATE_DIM]);
+                let twin = next_q.iter().map(|v| v[i]).fold(f32::INFINITY, f32::min);
+                above += usize::from(f64::from(twin) > cap);
+                let target = if config.ddpg.return_cap {
+                    twin.min(cap as f32)
+                } else {
+                    twin
+                };
+                (reward[i] + discount[i] * target - q[i]).abs()
+            })
+            .collect();
+        (priorities, above)
+    }
+
+    /// `actual` equals `expected` within f32 rounding of values of a few hundred.
+    pub(crate) fn assert_close(actual: &[f32], expected: &[f32]) {
+        assert_eq!(actual.len(), expected.len());
+        for (a, e) in actual.iter().zip(expected) {
+            assert!(
+                (a - e).abs() <= 1e-4 * (1.0 + e.abs()),
+                "{actual:?} vs {expected:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_update_caps_the_target_critic_at_what_a_return_can_pay() {
+        // A target critic far above any return (its output layer drawn in ±500): with the cap,
+        // the priorities are those of the capped target; without it, of the raw one.
+        let device = training_device(Backend::Flex);
+        for return_cap in [true, false] {
+            let mut config = tiny_config("ddpg");
+            config.ddpg.return_cap = return_cap;
+            let batch = tiny_batch(&config, 32, 1.0, 42);
+            let mut agent = Ddpg::new(&config, &device, &mut Rng::new(41));
+            agent.critic_target = agent
+                .critic_target
+                .clone()
+                .with_small_output(&mut Rng::new(43), 500.0);
+            let next_action = agent
+                .actor_target
+                .forward(batch.next_scans.clone(), batch.next_state.clone());
+            let next_q = agent.critic_target.forward(
+                batch.next_scans.clone(),
+                batch.next_state.clone(),
+                next_action,
+            );
+            let q = agent.critic.forward(
+                batch.scans.clone(),
+                batch.state.clone(),
+                batch.action.clone(),
+            );
+            let (expected, above) = expected_priorities(&config, &batch, &[next_q], q);
+            assert_close(&agent.update(&batch).td_abs, &expected);
+            assert!(above > 0, "no target above the cap");
+        }
+    }
+
     #[test]
     fn the_output_layers_start_small() {
         let config = tiny_config("ddpg");

@@ -217,7 +217,7 @@ impl Td3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ddpg::tests::{tiny_batch, tiny_config};
+    use crate::ddpg::tests::{assert_close, expected_priorities, tiny_batch, tiny_config};
     use crate::dqn::tests::t;
     use crate::optim::training_device;
     use throng_shared::config::Backend;
@@ -260,6 +260,43 @@ mod tests {
         // Row 3: (1.4, 1.4) → clamped to (1, 1) → onto the unit disc (1/√2, 1/√2).
         let s = std::f32::consts::FRAC_1_SQRT_2;
         assert!((v[4] - s).abs() < 1e-5 && (v[5] - s).abs() < 1e-5, "{v:?}");
+    }
+
+    #[test]
+    fn each_twin_target_is_capped_at_what_a_return_can_pay() {
+        // Both target critics far above any return (output layers in ±500), no smoothing noise:
+        // the priorities are those of y = R + γ^k min(Q'₁, Q'₂, cap) with the cap, of
+        // R + γ^k min(Q'₁, Q'₂) without it.
+        let device = training_device(Backend::Flex);
+        for return_cap in [true, false] {
+            let mut config = tiny_config("td3");
+            config.ddpg.return_cap = return_cap;
+            config.td3.policy_noise = 0.0;
+            let batch = tiny_batch(&config, 32, 1.0, 52);
+            let mut agent = Td3::new(&config, &device, &mut Rng::new(51));
+            let mut rng = Rng::new(53);
+            for target in &mut agent.critic_targets {
+                *target = target.clone().with_small_output(&mut rng, 500.0);
+            }
+            let next_action = agent
+                .actor_target
+                .forward(batch.next_scans.clone(), batch.next_state.clone());
+            let next_q = agent.critic_targets.each_ref().map(|target| {
+                target.forward(
+                    batch.next_scans.clone(),
+                    batch.next_state.clone(),
+                    next_action.clone(),
+                )
+            });
+            let q = agent.critics[0].forward(
+                batch.scans.clone(),
+                batch.state.clone(),
+                batch.action.clone(),
+            );
+            let (expected, above) = expected_priorities(&config, &batch, &next_q, q);
+            assert_close(&agent.update(&batch).td_abs, &expected);
+            assert!(above > 0, "no target above the cap");
+        }
     }
 
     #[test]
