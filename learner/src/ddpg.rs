@@ -59,7 +59,9 @@ pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetw
 /// Σ γ^t p (d_t − d_{t+1}) ≤ p d_0). Every other term (time, discomfort, collisions) is a cost, as
 /// the config checks. So no return pays more than
 ///
-///     min(p d, p v (1 − γ^⌈d/v⌉) / (1 − γ)) + γ^K · arrival,
+/// ```text
+/// min(p d, p v (1 − γ^⌈d/v⌉) / (1 − γ)) + γ^K · arrival,
+/// ```
 ///
 /// and a target above it is an overestimate by construction. The discounting matters: at the
 /// start of a hallway episode (d ≈ 15 m, γ 0.99, v 0.3 m) the bound is about 21 where p d +
