@@ -468,7 +468,15 @@ pub(crate) mod tests {
         // 5 m: progress over ⌈5 / 0.3⌉ = 17 steps, 30 (1 − 0.99^17) = 4.713 (under 5 m's 5), the
         // arrival at step 15 at the earliest, 15 · 0.99^15 = 12.900. 16 m: 30 (1 − 0.99^54) =
         // 12.565, 15 · 0.99^52 = 8.895. 0.31 m: the whole 0.31, the arrival in the first step.
-        for (distance, expected) in [(5.0, 17.6126), (16.0, 21.4595), (0.31, 15.31), (0.0, 15.0)] {
+        // 0.9 m: 0.3 (1 + 0.99 + 0.99²) = 0.891, the arrival in the second step, 15 · 0.99 =
+        // 14.85, though (0.9 − 0.3) / 0.3 rounds to 2.0000000000000004.
+        for (distance, expected) in [
+            (5.0, 17.6126),
+            (16.0, 21.4595),
+            (0.31, 15.31),
+            (0.9, 15.741),
+            (0.0, 15.0),
+        ] {
             let at = cap.at(distance);
             assert!(
                 (at - expected).abs() < 1e-4,
