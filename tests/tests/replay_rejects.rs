@@ -129,6 +129,13 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     drop(publisher);
     drop(service);
     drop(node);
+    // The test's node outlived the server's, so the last one out here clears the run's files.
+    services::remove_run_files_if_last(&ns);
+    assert_eq!(
+        run.shm_files(),
+        Vec::<std::path::PathBuf>::new(),
+        "nothing of the run stays in /dev/shm"
+    );
 
     let report = run.report::<ReplayReport>(Role::ReplayServer);
     let rejected = |reason: RejectReason| report.rejected[reason as usize];
