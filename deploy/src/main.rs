@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use throng_deploy::link::{self, Endpoint};
 use throng_deploy::supervisor::Host;
 use throng_deploy::{link_bench, results, scaling, supervisor};
-use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
+use throng_shared::config::ConfigArgs;
 use throng_shared::services::RunNamespace;
 
 #[derive(Parser)]
@@ -138,14 +138,16 @@ enum Command {
         #[arg(long)]
         remote_command: Option<String>,
     },
-    /// Reproduce RESULTS.md's table: train each algorithm on each seed (runs
-    /// results-<algo>-s<seed>, skipped when already trained), evaluate them and the Social
+    /// Reproduce RESULTS.md's table: train each recipe on each seed (runs
+    /// results-<recipe>-s<seed>, skipped when already trained), evaluate them and the Social
     /// Force and ORCA robots in the hallway (people who see the robot, and who do not) and in
     /// the CrowdNav protocol, and rewrite the table and figures between RESULTS.md's markers.
     Results {
-        /// Algorithms to train.
-        #[arg(long, value_enum, value_delimiter = ',', default_value = "dqn,td3")]
-        algorithms: Vec<Algorithm>,
+        /// Recipes to train: each the name of a configuration <name>.toml in --recipe-dir
+        /// (td3, ddpg, dqn-crowdnav, td3-crowdnav), laid over the embedded defaults, or an
+        /// algorithm trained on the defaults (dqn).
+        #[arg(long, value_delimiter = ',', default_value = "dqn,td3")]
+        recipes: Vec<String>,
         /// Training seeds.
         #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
         seeds: Vec<u64>,
@@ -161,8 +163,12 @@ enum Command {
         /// Evaluation seed: the test cases.
         #[arg(long, default_value_t = 1000)]
         eval_seed: u64,
-        #[command(flatten)]
-        config: ConfigFiles,
+        /// Where the recipes' <name>.toml are.
+        #[arg(long, default_value = "deploy/configs")]
+        recipe_dir: PathBuf,
+        /// Override one key of every recipe (repeatable): `--set learner.batch_parts=2`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
         /// The file whose generated block is rewritten.
         #[arg(long, default_value = "RESULTS.md")]
         out: PathBuf,
@@ -341,31 +347,29 @@ fn run(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Command::Results {
-            algorithms,
+            recipes,
             seeds,
             duration,
             actors,
             episodes,
             eval_seed,
-            config,
+            recipe_dir,
+            overrides,
             out,
             figures,
             bin_dir,
         } => {
-            let config = config.load()?;
             if seeds.is_empty() || duration <= 0.0 || episodes == 0 {
                 anyhow::bail!("--seeds must list seeds, --duration and --episodes be positive");
             }
+            let recipes = recipes
+                .iter()
+                .map(|name| results::Recipe::load(name, &recipe_dir, &overrides))
+                .collect::<Result<Vec<_>>>()?;
             let plan = results::Plan {
-                base: supervisor::Launch {
-                    run_id: String::new(),
-                    config,
-                    actors,
-                    host: Host::LOCAL,
-                    duration: None,
-                    bin_dir: resolve_bin_dir(bin_dir)?,
-                },
-                algorithms,
+                actors,
+                bin_dir: resolve_bin_dir(bin_dir)?,
+                recipes,
                 seeds,
                 duration: Duration::from_secs_f64(duration),
                 episodes,

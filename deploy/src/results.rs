@@ -1,7 +1,8 @@
-//! The results table, reproducible with one command: trains every requested algorithm on every
-//! seed (timed runs, as a user runs them), evaluates each final policy and the Social Force and
-//! ORCA robots in every protocol with `actor eval`, and writes the tables, with 95 % confidence
-//! intervals, and one learning-curve figure per algorithm into RESULTS.md between its markers.
+//! The results table, reproducible with one command: trains every requested recipe (a named
+//! configuration: `deploy/configs/<name>.toml`, or the defaults for DQN) on every seed (timed
+//! runs, as a user runs them), evaluates each final policy and the Social Force and ORCA robots
+//! in every protocol with `actor eval`, and writes the tables, with 95 % confidence intervals,
+//! and one learning-curve figure per recipe into RESULTS.md between its markers.
 //!
 //! A run already trained (its learner wrote its exit report) is evaluated, not trained again,
 //! so an interrupted experiment continues where it stopped.
@@ -11,10 +12,10 @@ use std::process::Command;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use throng_shared::config::Algorithm;
+use throng_shared::config::{Algorithm, Config};
 use throng_shared::run::{EvalSummary, Record, Role, RunDir, read_metrics};
 
-use crate::supervisor::{self, Launch};
+use crate::supervisor::{self, Host, Launch};
 
 /// Where the generated part of RESULTS.md starts and ends.
 const BEGIN: &str = "<!-- results:begin (written by `supervisor results`; edits here are lost) -->";
@@ -66,13 +67,66 @@ const PUBLISHED: [(&str, f64); 5] = [
     ("LM-SARL", 1.00),
 ];
 
+/// One recipe: a named training configuration.
+#[derive(Debug, Clone)]
+pub struct Recipe {
+    /// Its name: a file `<name>.toml` of the recipe folder ("td3", "dqn-crowdnav"), or an
+    /// algorithm trained on the defaults ("dqn").
+    pub name: String,
+    /// Its configuration.
+    pub config: Config,
+    /// The file it was laid from ("the embedded defaults" if none) and the overrides.
+    pub source: String,
+}
+
+impl Recipe {
+    /// Recipe `name`: `<folder>/<name>.toml` laid over the embedded defaults where that file
+    /// exists (td3.toml, ddpg.toml, dqn-crowdnav.toml), else, if `name` is an algorithm, the
+    /// defaults with that algorithm (DQN's recipe is the defaults); then `overrides`.
+    pub fn load(name: &str, folder: &Path, overrides: &[String]) -> Result<Recipe> {
+        if !folder.is_dir() {
+            bail!(
+                "{}: no such directory (--recipe-dir: where the recipes' <name>.toml are)",
+                folder.display()
+            );
+        }
+        let file = folder.join(format!("{name}.toml"));
+        let (config, mut source) = if file.exists() {
+            (
+                Config::load(Some(file.as_path()), overrides)?,
+                file.display().to_string(),
+            )
+        } else if let Ok(algorithm) = <Algorithm as clap::ValueEnum>::from_str(name, false) {
+            let mut config = Config::load(None, overrides)?;
+            config.run.algorithm = algorithm;
+            (config, "the embedded defaults".to_string())
+        } else {
+            bail!(
+                "no recipe {name}: neither {} nor an algorithm (dqn, ddpg, td3)",
+                file.display()
+            );
+        };
+        config.validate()?;
+        for item in overrides {
+            source.push_str(&format!(" --set {item}"));
+        }
+        Ok(Recipe {
+            name: name.to_string(),
+            config,
+            source,
+        })
+    }
+}
+
 /// What to train and how to evaluate it.
 #[derive(Debug, Clone)]
 pub struct Plan {
-    /// Configuration, actors and binaries of every training run (its algorithm is replaced).
-    pub base: Launch,
-    /// Algorithms to train.
-    pub algorithms: Vec<Algorithm>,
+    /// Actor processes per training run.
+    pub actors: u32,
+    /// Where the actor, learner and replay-server binaries are.
+    pub bin_dir: PathBuf,
+    /// What to train.
+    pub recipes: Vec<Recipe>,
     /// Training seeds.
     pub seeds: Vec<u64>,
     /// Training time per run.
@@ -95,13 +149,13 @@ struct Row {
 
 /// Runs the plan: training (where not done yet), evaluation, figures, RESULTS.md.
 pub fn run(plan: &Plan) -> Result<()> {
-    let mut groups: Vec<(Algorithm, Vec<Row>)> = Vec::new();
-    for &algorithm in &plan.algorithms {
+    let mut groups: Vec<(&Recipe, Vec<Row>)> = Vec::new();
+    for recipe in &plan.recipes {
         let mut rows = Vec::new();
         let mut run_dirs = Vec::new();
         for &seed in &plan.seeds {
-            let run_dir = train(plan, algorithm, seed)?;
-            let label = format!("{} seed {seed}", name(algorithm));
+            let run_dir = train(plan, recipe, seed)?;
+            let label = format!("{} seed {seed}", recipe.name);
             eprintln!("results: evaluating {label}");
             rows.push(evaluate(
                 plan,
@@ -110,8 +164,8 @@ pub fn run(plan: &Plan) -> Result<()> {
             )?);
             run_dirs.push(run_dir.root().to_path_buf());
         }
-        figure(plan, algorithm, &run_dirs)?;
-        groups.push((algorithm, rows));
+        figure(plan, &recipe.name, &run_dirs)?;
+        groups.push((recipe, rows));
     }
     let baselines = vec![
         evaluate(plan, "sfm", "Social Force robot".into())?,
@@ -123,21 +177,18 @@ pub fn run(plan: &Plan) -> Result<()> {
     Ok(())
 }
 
-fn name(algorithm: Algorithm) -> &'static str {
-    match algorithm {
-        Algorithm::Dqn => "dqn",
-        Algorithm::Ddpg => "ddpg",
-        Algorithm::Td3 => "td3",
-    }
+/// The run of `recipe` on `seed`: its id and directory.
+fn run_of(recipe: &Recipe, seed: u64) -> (String, RunDir) {
+    let run_id = format!("results-{}-s{seed}", recipe.name);
+    let run_dir = RunDir::new(&recipe.config.run.runs_dir, &run_id);
+    (run_id, run_dir)
 }
 
-/// Trains `algorithm` on `seed` for the plan's duration unless that run already finished.
-fn train(plan: &Plan, algorithm: Algorithm, seed: u64) -> Result<RunDir> {
-    let mut config = plan.base.config.clone();
-    config.run.algorithm = algorithm;
+/// Trains `recipe` on `seed` for the plan's duration unless that run already finished.
+fn train(plan: &Plan, recipe: &Recipe, seed: u64) -> Result<RunDir> {
+    let mut config = recipe.config.clone();
     config.run.seed = seed;
-    let run_id = format!("results-{}-s{seed}", name(algorithm));
-    let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
+    let (run_id, run_dir) = run_of(recipe, seed);
     if run_dir.report_file(Role::Learner).exists() {
         eprintln!("results: {run_id} is trained already; evaluating it");
         return Ok(run_dir);
@@ -149,14 +200,17 @@ fn train(plan: &Plan, algorithm: Algorithm, seed: u64) -> Result<RunDir> {
         );
     }
     eprintln!(
-        "results: training {run_id} for {} s",
-        plan.duration.as_secs()
+        "results: training {run_id} for {} s with {}",
+        plan.duration.as_secs(),
+        recipe.source
     );
     let launch = Launch {
         config,
         run_id: run_id.clone(),
+        actors: plan.actors,
+        host: Host::LOCAL,
         duration: Some(plan.duration),
-        ..plan.base.clone()
+        bin_dir: plan.bin_dir.clone(),
     };
     let outcome = supervisor::run(&launch)?;
     if crate::signals::received() > 0 {
@@ -172,7 +226,7 @@ fn train(plan: &Plan, algorithm: Algorithm, seed: u64) -> Result<RunDir> {
 fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
     let mut summaries = Vec::new();
     for setting in SETTINGS {
-        let mut command = Command::new(plan.base.bin_dir.join("actor"));
+        let mut command = Command::new(plan.bin_dir.join("actor"));
         command
             .args(["eval", "--json", "--policy", policy])
             .args(["--seed", &plan.eval_seed.to_string()])
@@ -182,7 +236,7 @@ fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
         }
         let output = command
             .output()
-            .with_context(|| format!("running {}", plan.base.bin_dir.join("actor").display()))?;
+            .with_context(|| format!("running {}", plan.bin_dir.join("actor").display()))?;
         if !output.status.success() {
             bail!(
                 "actor eval of {policy} ({}) failed: {}",
@@ -198,21 +252,19 @@ fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
     Ok(Row { label, summaries })
 }
 
-/// The learning curves of one algorithm's seeds (`learner compare`).
-fn figure(plan: &Plan, algorithm: Algorithm, run_dirs: &[PathBuf]) -> Result<()> {
+/// The learning curves of one recipe's seeds (`learner compare`).
+fn figure(plan: &Plan, recipe: &str, run_dirs: &[PathBuf]) -> Result<()> {
     std::fs::create_dir_all(&plan.figures_dir)
         .with_context(|| format!("creating {}", plan.figures_dir.display()))?;
-    let out = plan
-        .figures_dir
-        .join(format!("results-{}.png", name(algorithm)));
-    let status = Command::new(plan.base.bin_dir.join("learner"))
-        .args(["compare", "--title", name(algorithm), "--out"])
+    let out = plan.figures_dir.join(format!("results-{recipe}.png"));
+    let status = Command::new(plan.bin_dir.join("learner"))
+        .args(["compare", "--title", recipe, "--out"])
         .arg(&out)
         .args(run_dirs)
         .status()
         .context("running learner compare")?;
     if !status.success() {
-        bail!("learner compare for {} failed", name(algorithm));
+        bail!("learner compare for {recipe} failed");
     }
     Ok(())
 }
@@ -297,16 +349,16 @@ fn spread(rows: &[Row], s: usize, field: fn(&EvalSummary) -> f64) -> String {
 }
 
 /// The generated part of RESULTS.md.
-fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> String {
+fn render(plan: &Plan, groups: &[(&Recipe, Vec<Row>)], baselines: &[Row]) -> String {
     let mut md = format!(
-        "## Results table\n\n`supervisor results --algorithms {} --seeds {} --duration {} \
-         --episodes {} --eval-seed {}` ({} actors per run; {} cores). Rates in %, with 95 % \
-         confidence intervals (Wilson); time to goal in s over successes (bootstrap interval); \
-         discomfort: share of steps with a person within {} m (edge to edge); CrowdNav's: \
-         within 0.2 m.\n\n",
-        plan.algorithms
+        "## Results table\n\n`supervisor results --recipes {} --seeds {} --duration {} \
+         --episodes {} --eval-seed {}` ({} actors per run; {} cores; configurations: {}). Rates \
+         in %, with 95 % confidence intervals (Wilson); time to goal in s over successes \
+         (bootstrap interval); discomfort: share of steps with a person within {} m (edge to \
+         edge); CrowdNav's: within 0.2 m.\n\n",
+        groups
             .iter()
-            .map(|a| name(*a))
+            .map(|(recipe, _)| recipe.name.as_str())
             .collect::<Vec<_>>()
             .join(","),
         plan.seeds
@@ -317,8 +369,13 @@ fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> S
         plan.duration.as_secs(),
         plan.episodes,
         plan.eval_seed,
-        plan.base.actors,
+        plan.actors,
         std::thread::available_parallelism().map_or(1, |n| n.get()),
+        groups
+            .iter()
+            .map(|(recipe, _)| format!("{} {}", recipe.name, recipe.source))
+            .collect::<Vec<_>>()
+            .join(", "),
         throng_shared::run::DISCOMFORT_DISTANCE,
     );
     for (s, setting) in SETTINGS.iter().enumerate() {
@@ -326,17 +383,18 @@ fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> S
         md.push_str(
             "| policy | success | person collisions | timeouts | time to goal | discomfort | CrowdNav discomfort |\n|---|---|---|---|---|---|---|\n",
         );
-        for (algorithm, rows) in groups {
+        for (recipe, rows) in groups {
             for row in rows {
                 md.push_str(&table_row(&row.label, &row.summaries[s]));
             }
             md.push_str(&format!(
-                "| {} mean (min–max) of {} seeds | {} | {} | {} | | | |\n",
-                name(*algorithm),
+                "| {} mean (min–max) of {} seeds | {} | {} | {} | | {} | |\n",
+                recipe.name,
                 rows.len(),
                 spread(rows, s, |e| e.success_rate),
                 spread(rows, s, |e| e.person_collision_rate),
                 spread(rows, s, |e| e.timeout_rate),
+                spread(rows, s, |e| e.discomfort_frequency),
             ));
         }
         for row in baselines {
@@ -355,27 +413,21 @@ fn render(plan: &Plan, groups: &[(Algorithm, Vec<Row>)], baselines: &[Row]) -> S
     md.push_str(
         "### Training\n\n| run | minutes to 90 % greedy success at the last stage |\n|---|---|\n",
     );
-    for (algorithm, rows) in groups {
+    for (recipe, rows) in groups {
         for (row, &seed) in rows.iter().zip(&plan.seeds) {
-            let run_dir = plan
-                .base
-                .config
-                .run
-                .runs_dir
-                .join(format!("results-{}-s{seed}", name(*algorithm)));
-            let minutes =
-                minutes_to_90(&run_dir).map_or("never".to_string(), |m| format!("{m:.1}"));
+            let minutes = minutes_to_90(run_of(recipe, seed).1.root())
+                .map_or("never".to_string(), |m| format!("{m:.1}"));
             md.push_str(&format!("| {} | {minutes} |\n", row.label));
         }
     }
     md.push('\n');
-    for (algorithm, _) in groups {
+    for (recipe, _) in groups {
         let figure = plan
             .figures_dir
-            .join(format!("results-{}.png", name(*algorithm)));
+            .join(format!("results-{}.png", recipe.name));
         md.push_str(&format!(
             "![{0}: greedy success of each seed (thin) and their mean (bold)]({1})\n\n",
-            name(*algorithm),
+            recipe.name,
             figure.display()
         ));
     }
@@ -428,6 +480,41 @@ mod tests {
         let error = write_between_markers(&file, "x").unwrap_err().to_string();
         assert!(error.contains("markers are broken"), "{error}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn each_recipe_trains_on_its_own_configuration() {
+        let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let defaults = Config::load(None, &[]).unwrap();
+        let td3 = Recipe::load("td3", &folder, &[]).unwrap();
+        let td3_file = folder.join("td3.toml");
+        assert_eq!(
+            td3.config,
+            Config::load(Some(td3_file.as_path()), &[]).unwrap()
+        );
+        assert_eq!(td3.config.run.algorithm, Algorithm::Td3);
+        assert_ne!(
+            td3.config.replay.samples_per_insert, defaults.replay.samples_per_insert,
+            "the test needs a recipe that differs from the defaults"
+        );
+        assert_eq!(td3.source, td3_file.display().to_string());
+        let crowdnav = Recipe::load("dqn-crowdnav", &folder, &[]).unwrap();
+        assert_eq!(crowdnav.config.run.algorithm, Algorithm::Dqn);
+        assert!(!crowdnav.config.scenario.robot_visible);
+        let dqn = Recipe::load("dqn", &folder, &["run.seed=7".into()]).unwrap();
+        let mut seven = defaults.clone();
+        seven.run.seed = 7;
+        assert_eq!(dqn.config, seven, "dqn has no file: the defaults");
+        assert_eq!(dqn.source, "the embedded defaults --set run.seed=7");
+        let error = Recipe::load("sarl", &folder, &[]).unwrap_err().to_string();
+        assert!(error.contains("no recipe sarl"), "{error}");
+        let error = Recipe::load("td3", Path::new("no/such/dir"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("no/such/dir") && error.contains("--recipe-dir"),
+            "{error}"
+        );
     }
 
     #[test]
