@@ -8,7 +8,7 @@
 #   deploy/results.sh --recipes dqn,td3,dqn-crowdnav,td3-crowdnav
 #   deploy/results.sh --recipes dqn --seeds 1 --duration 600
 #
-# Trained runs (runs/results-<algo>-s<seed>) are kept and not trained again, so an interrupted
+# Trained runs (runs/results-<recipe>-s<seed>) are kept and not trained again, so an interrupted
 # experiment continues where it stopped. Options: see `deploy/results.sh --help`.
 set -euo pipefail
 

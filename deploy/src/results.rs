@@ -32,10 +32,24 @@ struct Setting {
     own_episodes: bool,
 }
 
+/// The hallway of the hallway recipes (default.toml's: Social Force people, 60 s), pinned so
+/// that a policy trained elsewhere (a CrowdNav recipe: ORCA people, 25 s, an invisible robot)
+/// is measured in the same hallway as the others rather than with its own config's crowd.
 const SETTINGS: [Setting; 3] = [
     Setting {
         title: "Hallway, 10 people who see the robot (the training scenario)",
-        args: &["--scenario", "hallway", "--pedestrians", "10"],
+        args: &[
+            "--scenario",
+            "hallway",
+            "--pedestrians",
+            "10",
+            "--set",
+            "crowd.model=social_force",
+            "--set",
+            "episode.max_time=60",
+            "--set",
+            "scenario.robot_visible=true",
+        ],
         own_episodes: false,
     },
     Setting {
@@ -45,6 +59,10 @@ const SETTINGS: [Setting; 3] = [
             "hallway",
             "--pedestrians",
             "10",
+            "--set",
+            "crowd.model=social_force",
+            "--set",
+            "episode.max_time=60",
             "--set",
             "scenario.robot_visible=false",
         ],
@@ -252,11 +270,16 @@ fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
     Ok(Row { label, summaries })
 }
 
+/// Where the learning-curve figure of `recipe` goes.
+fn figure_file(plan: &Plan, recipe: &str) -> PathBuf {
+    plan.figures_dir.join(format!("results-{recipe}.png"))
+}
+
 /// The learning curves of one recipe's seeds (`learner compare`).
 fn figure(plan: &Plan, recipe: &str, run_dirs: &[PathBuf]) -> Result<()> {
     std::fs::create_dir_all(&plan.figures_dir)
         .with_context(|| format!("creating {}", plan.figures_dir.display()))?;
-    let out = plan.figures_dir.join(format!("results-{recipe}.png"));
+    let out = figure_file(plan, recipe);
     let status = Command::new(plan.bin_dir.join("learner"))
         .args(["compare", "--title", recipe, "--out"])
         .arg(&out)
@@ -422,9 +445,7 @@ fn render(plan: &Plan, groups: &[(&Recipe, Vec<Row>)], baselines: &[Row]) -> Str
     }
     md.push('\n');
     for (recipe, _) in groups {
-        let figure = plan
-            .figures_dir
-            .join(format!("results-{}.png", recipe.name));
+        let figure = figure_file(plan, &recipe.name);
         md.push_str(&format!(
             "![{0}: greedy success of each seed (thin) and their mean (bold)]({1})\n\n",
             recipe.name,
