@@ -20,6 +20,8 @@
 //!    (`ddpg.pre_activation_weight`), so that the tanh cannot saturate (see [`actor_step`]).
 //! 5. Q'(s', μ'(s')) is capped at the most a return from s' can pay ([`ReturnCap`]), so that the
 //!    single critic's overestimation cannot feed on itself.
+//! 6. Where `ddpg.target_smoothing` asks for it, μ'(s') is smoothed as TD3 smooths it
+//!    ([`TargetSmoothing`]): TD3's other pieces (twin critics, delayed updates) left out.
 //!
 //! The critic and actor steps are shared with TD3 (`td3.rs`).
 
@@ -29,6 +31,7 @@ use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::dqn::UpdateOutput;
 use crate::optim::{Adam, gradients_by_parts, map_parts, soft_update};
+use crate::td3::TargetSmoothing;
 use throng_shared::config::{Config, DdpgConfig};
 use throng_shared::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::seed::Rng;
@@ -213,6 +216,7 @@ pub struct Ddpg {
     actor_optimizer: Adam,
     critic_optimizer: Adam,
     return_cap: Option<ReturnCap>,
+    smoothing: Option<TargetSmoothing>,
     updates: u64,
 }
 
@@ -230,6 +234,10 @@ impl Ddpg {
             actor_optimizer: actor_adam(&config.ddpg),
             critic_optimizer: critic_adam(&config.ddpg),
             return_cap: ReturnCap::new(config),
+            smoothing: config
+                .ddpg
+                .target_smoothing
+                .then(|| TargetSmoothing::new(config)),
             updates: 0,
         }
     }
@@ -242,12 +250,18 @@ impl Ddpg {
     /// One update on `batch` (see the module docs). The loss reported is the critic's.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
-        // 2. y = R + γ^k Q'(s', μ'(s')), Q' capped, on the batch's pieces at once.
+        // 2. y = R + γ^k Q'(s', μ'(s')), μ'(s') smoothed if asked and Q' capped, on the
+        // batch's pieces at once.
+        let noise = self.smoothing.as_mut().map(|s| s.draw(&batch.action));
         let (actor_target, critic_target) = (&self.actor_target, &self.critic_target);
         let return_cap = self.return_cap;
-        let y = map_parts(batch, |piece, _| {
+        let y = map_parts(batch, |piece, start| {
             let next_action =
                 actor_target.forward(piece.next_scans.clone(), piece.next_state.clone());
+            let next_action = match &noise {
+                Some(noise) => noise.smooth(next_action, start),
+                None => next_action,
+            };
             let next_q = critic_target.forward(
                 piece.next_scans.clone(),
                 piece.next_state.clone(),
@@ -301,7 +315,11 @@ impl Ddpg {
         w.module("actor_target.bpk", &self.actor_target)?;
         w.module("critic_target.bpk", &self.critic_target)?;
         w.optimizer("actor_adam.state", &self.actor_optimizer)?;
-        w.optimizer("critic_adam.state", &self.critic_optimizer)
+        w.optimizer("critic_adam.state", &self.critic_optimizer)?;
+        match &self.smoothing {
+            Some(smoothing) => smoothing.save(w),
+            None => Ok(()),
+        }
     }
 
     /// Restores the agent's parts from a checkpoint taken after `updates` updates.
@@ -316,6 +334,9 @@ impl Ddpg {
             &mut self.critic_optimizer,
             &self.critic,
         )?;
+        if let Some(smoothing) = &mut self.smoothing {
+            smoothing.load(r)?;
+        }
         self.updates = updates;
         Ok(())
     }
@@ -576,6 +597,78 @@ pub(crate) mod tests {
             assert_close(&agent.update(&batch).td_abs, &expected);
             assert!(above > 0, "no target above the cap");
         }
+    }
+
+    #[test]
+    fn the_update_smooths_the_target_action_only_when_asked() {
+        // A target critic that varies strongly with the action (output layer in ±500), no cap:
+        // the priorities are those of y = R + γ^k Q'(s', ã), ã μ'(s') smoothed by the noise
+        // the run seed's generator draws first, or μ'(s') itself with smoothing off.
+        let device = training_device(Backend::Flex);
+        let mut priorities = Vec::new();
+        for target_smoothing in [false, true] {
+            let mut config = tiny_config("ddpg");
+            config.ddpg.return_cap = false;
+            config.ddpg.target_smoothing = target_smoothing;
+            let batch = tiny_batch(&config, 32, 1.0, 62);
+            let mut agent = Ddpg::new(&config, &device, &mut Rng::new(61));
+            agent.critic_target = agent
+                .critic_target
+                .clone()
+                .with_small_output(&mut Rng::new(63), 500.0);
+            let mut next_action = agent
+                .actor_target
+                .forward(batch.next_scans.clone(), batch.next_state.clone());
+            if target_smoothing {
+                let noise = TargetSmoothing::new(&config).draw(&batch.action);
+                next_action = noise.smooth(next_action, 0);
+            }
+            let next_q = agent.critic_target.forward(
+                batch.next_scans.clone(),
+                batch.next_state.clone(),
+                next_action,
+            );
+            let q = agent.critic.forward(
+                batch.scans.clone(),
+                batch.state.clone(),
+                batch.action.clone(),
+            );
+            let (expected, _) = expected_priorities(&config, &batch, &[next_q], q);
+            assert_close(&agent.update(&batch).td_abs, &expected);
+            priorities.push(expected);
+        }
+        let moved = priorities[0]
+            .iter()
+            .zip(&priorities[1])
+            .filter(|(a, b)| (*a - *b).abs() > 1e-2)
+            .count();
+        assert!(moved > 16, "smoothing moved only {moved} of 32 targets");
+    }
+
+    #[test]
+    fn a_smoothing_agent_resumed_from_a_checkpoint_updates_as_the_original() {
+        // The smoothing generator is part of the checkpoint: after a save and a load into a
+        // fresh agent (another initial seed), the next update reports the same priorities.
+        let device = training_device(Backend::Flex);
+        let mut config = tiny_config("ddpg");
+        config.ddpg.target_smoothing = true;
+        let batch = tiny_batch(&config, 16, 1.0, 72);
+        let mut agent = Ddpg::new(&config, &device, &mut Rng::new(71));
+        agent.update(&batch);
+        let root = std::env::temp_dir().join(format!("throng-ddpg-smooth-{}", std::process::id()));
+        let mut w = CheckpointWriter::create(&root, agent.updates()).unwrap();
+        agent.save(&mut w).unwrap();
+        let dir = w.finish().unwrap();
+        let mut resumed = Ddpg::new(&config, &device, &mut Rng::new(99));
+        resumed
+            .load(&CheckpointReader::open(&dir).unwrap(), agent.updates())
+            .unwrap();
+        let _ = std::fs::remove_dir_all(&root);
+        assert_eq!(
+            resumed.update(&batch).td_abs,
+            agent.update(&batch).td_abs,
+            "the resumed agent drew other noise or holds other networks"
+        );
     }
 
     #[test]

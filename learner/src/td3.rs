@@ -36,6 +36,70 @@ pub fn smoothed_target_action(next_action: Tensor<2>, noise: Tensor<2>, clip: f6
     project_actions(next_action + noise.clamp(-clip, clip))
 }
 
+/// Target-policy smoothing (TD3's, and DDPG's where `ddpg.target_smoothing` asks for it): noise
+/// N(0, `td3.policy_noise`) clipped to ±`td3.noise_clip` on μ'(s'), drawn from a generator of
+/// its own, seeded from the run seed and kept in checkpoints.
+#[derive(Debug, Clone)]
+pub struct TargetSmoothing {
+    sigma: f64,
+    clip: f64,
+    rng: Rng,
+}
+
+/// One batch's smoothing noise, drawn before the batch is split into pieces.
+pub struct SmoothingNoise {
+    noise: Tensor<2>,
+    clip: f64,
+}
+
+impl TargetSmoothing {
+    /// The checkpoint file of the generator (named for TD3, which had it first, so that its
+    /// checkpoints still resume).
+    const RNG_FILE: &str = "td3_rng.json";
+
+    /// The smoothing of `config`.
+    pub fn new(config: &Config) -> Self {
+        Self {
+            sigma: config.td3.policy_noise,
+            clip: config.td3.noise_clip,
+            rng: Rng::new(derive(config.run.seed, Stream::TargetSmoothing, &[])),
+        }
+    }
+
+    /// Noise for a batch of actions shaped like `like`, on its device.
+    pub fn draw(&mut self, like: &Tensor<2>) -> SmoothingNoise {
+        let [rows, cols] = like.dims();
+        let values: Vec<f32> = (0..rows * cols)
+            .map(|_| (self.sigma * self.rng.normal()) as f32)
+            .collect();
+        SmoothingNoise {
+            noise: Tensor::from_data(TensorData::new(values, [rows, cols]), &like.device()),
+            clip: self.clip,
+        }
+    }
+
+    /// Writes the generator into a checkpoint.
+    pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
+        w.json(Self::RNG_FILE, &self.rng)
+    }
+
+    /// Restores the generator from a checkpoint.
+    pub fn load(&mut self, r: &CheckpointReader) -> Result<(), CheckpointError> {
+        self.rng = r.json(Self::RNG_FILE)?;
+        Ok(())
+    }
+}
+
+impl SmoothingNoise {
+    /// ã for the piece of the batch that starts at row `start`: `next_action` smoothed by the
+    /// noise's rows from there.
+    pub fn smooth(&self, next_action: Tensor<2>, start: usize) -> Tensor<2> {
+        let rows = next_action.dims()[0];
+        let noise = self.noise.clone().narrow(0, start, rows);
+        smoothed_target_action(next_action, noise, self.clip)
+    }
+}
+
 /// The clipped double-Q target y = R + γ^k · min(Q'₁, Q'₂), all `[B, 1]`.
 pub fn twin_target(
     reward: Tensor<2>,
@@ -56,8 +120,7 @@ pub struct Td3 {
     critic_targets: [CriticNetwork; 2],
     actor_optimizer: Adam,
     critic_optimizers: [Adam; 2],
-    /// Draws the target-policy smoothing noise.
-    rng: Rng,
+    smoothing: TargetSmoothing,
     return_cap: Option<ReturnCap>,
     updates: u64,
 }
@@ -79,7 +142,7 @@ impl Td3 {
             critics,
             actor_optimizer: actor_adam(&config.ddpg),
             critic_optimizers: [critic_adam(&config.ddpg), critic_adam(&config.ddpg)],
-            rng: Rng::new(derive(config.run.seed, Stream::TargetSmoothing, &[])),
+            smoothing: TargetSmoothing::new(config),
             return_cap: ReturnCap::new(config),
             updates: 0,
         }
@@ -90,27 +153,16 @@ impl Td3 {
         self.updates
     }
 
-    /// Smoothing noise N(0, policy_noise) of the shape of `like`, on its device.
-    fn smoothing_noise(&mut self, like: &Tensor<2>) -> Tensor<2> {
-        let [rows, cols] = like.dims();
-        let sigma = self.td3.policy_noise;
-        let values: Vec<f32> = (0..rows * cols)
-            .map(|_| (sigma * self.rng.normal()) as f32)
-            .collect();
-        Tensor::from_data(TensorData::new(values, [rows, cols]), &like.device())
-    }
-
     /// One update on `batch` (see the module docs). The loss and Q reported are critic 1's.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         // 2. ã = project(μ'(s') + clip(ε, −c, c)), the noise drawn for the whole batch.
-        let noise = self.smoothing_noise(&batch.action);
+        let noise = self.smoothing.draw(&batch.action);
         let (actor_target, critic_targets) = (&self.actor_target, &self.critic_targets);
-        let (clip, return_cap) = (self.td3.noise_clip, self.return_cap);
+        let return_cap = self.return_cap;
         let y = map_parts(batch, |piece, start| {
             let next_action =
                 actor_target.forward(piece.next_scans.clone(), piece.next_state.clone());
-            let noise = noise.clone().narrow(0, start, piece.len());
-            let next_action = smoothed_target_action(next_action, noise, clip);
+            let next_action = noise.smooth(next_action, start);
 
             // 3. y = R + γ^k min(Q'₁(s', ã), Q'₂(s', ã)), each Q'ᵢ capped.
             let [next_q1, next_q2] = critic_targets.each_ref().map(|target| {
@@ -188,7 +240,7 @@ impl Td3 {
                 &self.critic_optimizers[i],
             )?;
         }
-        w.json("td3_rng.json", &self.rng)
+        self.smoothing.save(w)
     }
 
     /// Restores the agent's parts from a checkpoint taken after `updates` updates.
@@ -208,7 +260,7 @@ impl Td3 {
                 &self.critics[i],
             )?;
         }
-        self.rng = r.json("td3_rng.json")?;
+        self.smoothing.load(r)?;
         self.updates = updates;
         Ok(())
     }

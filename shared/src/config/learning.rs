@@ -153,6 +153,7 @@ pub struct DdpgConfig {
     pub demonstrations: f64,
     pub pre_activation_weight: f64,
     pub return_cap: bool,
+    pub target_smoothing: bool,
 }
 
 impl DdpgConfig {
