@@ -49,10 +49,24 @@ fn remote_actors_deliver_every_transition_through_the_bridge() {
         ],
         "actor-host",
     );
-    // Weights are published every 5 updates: 100 updates are 20 versions for the remote actors.
+    // The learner trains on the local actor's data from the start, so count from the moment both
+    // remote actors act (the learner can be hundreds of updates in by then). Weights are
+    // published every 5 updates: 100 updates more are 20 versions for the remote actors.
+    let acting = |i: u32| {
+        let log = actor_host.run_dir().join(format!("logs/actor-{i}.log"));
+        std::fs::read_to_string(log).is_ok_and(|text| text.contains("acting version="))
+    };
     assert!(
-        wait_until(Duration::from_secs(240), || main.learner_updates() >= 100),
-        "the learner did not reach 100 updates\nlearner host:\n{}\nactor host:\n{}",
+        wait_until(Duration::from_secs(240), || acting(1) && acting(2)),
+        "the remote actors never acted\nlearner host:\n{}\nactor host:\n{}",
+        learner_host.log_text(),
+        remote.log_text()
+    );
+    let first = main.learner_updates();
+    assert!(
+        wait_until(Duration::from_secs(240), || main.learner_updates()
+            >= first + 100),
+        "the learner did not make 100 updates with the remote actors on\nlearner host:\n{}\nactor host:\n{}",
         learner_host.log_text(),
         remote.log_text()
     );
