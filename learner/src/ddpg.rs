@@ -566,34 +566,47 @@ pub(crate) mod tests {
         }
     }
 
+    /// A DDPG agent (initialised from `seed`) whose target critic varies strongly with its
+    /// inputs (output layer drawn in ±500), a batch of 32 (seed + 1), the priorities its next
+    /// update must report when the target action is `target_action(μ'(s'))`, and how many targets
+    /// lie above the cap ([`expected_priorities`]).
+    fn steep_target_case(
+        config: &Config,
+        seed: u64,
+        target_action: impl FnOnce(Tensor<2>) -> Tensor<2>,
+    ) -> (Ddpg, DeviceBatch, Vec<f32>, usize) {
+        let device = training_device(Backend::Flex);
+        let batch = tiny_batch(config, 32, 1.0, seed + 1);
+        let mut agent = Ddpg::new(config, &device, &mut Rng::new(seed));
+        agent.critic_target = agent
+            .critic_target
+            .clone()
+            .with_small_output(&mut Rng::new(seed + 2), 500.0);
+        let next_action = agent
+            .actor_target
+            .forward(batch.next_scans.clone(), batch.next_state.clone());
+        let next_q = agent.critic_target.forward(
+            batch.next_scans.clone(),
+            batch.next_state.clone(),
+            target_action(next_action),
+        );
+        let q = agent.critic.forward(
+            batch.scans.clone(),
+            batch.state.clone(),
+            batch.action.clone(),
+        );
+        let (expected, above) = expected_priorities(config, &batch, &[next_q], q);
+        (agent, batch, expected, above)
+    }
+
     #[test]
     fn the_update_caps_the_target_critic_at_what_a_return_can_pay() {
         // A target critic far above any return (its output layer drawn in ±500): with the cap,
         // the priorities are those of the capped target; without it, of the raw one.
-        let device = training_device(Backend::Flex);
         for return_cap in [true, false] {
             let mut config = tiny_config("ddpg");
             config.ddpg.return_cap = return_cap;
-            let batch = tiny_batch(&config, 32, 1.0, 42);
-            let mut agent = Ddpg::new(&config, &device, &mut Rng::new(41));
-            agent.critic_target = agent
-                .critic_target
-                .clone()
-                .with_small_output(&mut Rng::new(43), 500.0);
-            let next_action = agent
-                .actor_target
-                .forward(batch.next_scans.clone(), batch.next_state.clone());
-            let next_q = agent.critic_target.forward(
-                batch.next_scans.clone(),
-                batch.next_state.clone(),
-                next_action,
-            );
-            let q = agent.critic.forward(
-                batch.scans.clone(),
-                batch.state.clone(),
-                batch.action.clone(),
-            );
-            let (expected, above) = expected_priorities(&config, &batch, &[next_q], q);
+            let (mut agent, batch, expected, above) = steep_target_case(&config, 41, |a| a);
             assert_close(&agent.update(&batch).td_abs, &expected);
             assert!(above > 0, "no target above the cap");
         }
@@ -604,36 +617,18 @@ pub(crate) mod tests {
         // A target critic that varies strongly with the action (output layer in ±500), no cap:
         // the priorities are those of y = R + γ^k Q'(s', ã), ã μ'(s') smoothed by the noise
         // the run seed's generator draws first, or μ'(s') itself with smoothing off.
-        let device = training_device(Backend::Flex);
         let mut priorities = Vec::new();
         for target_smoothing in [false, true] {
             let mut config = tiny_config("ddpg");
             config.ddpg.return_cap = false;
             config.ddpg.target_smoothing = target_smoothing;
-            let batch = tiny_batch(&config, 32, 1.0, 62);
-            let mut agent = Ddpg::new(&config, &device, &mut Rng::new(61));
-            agent.critic_target = agent
-                .critic_target
-                .clone()
-                .with_small_output(&mut Rng::new(63), 500.0);
-            let mut next_action = agent
-                .actor_target
-                .forward(batch.next_scans.clone(), batch.next_state.clone());
-            if target_smoothing {
-                let noise = TargetSmoothing::new(&config).draw(&batch.action);
-                next_action = noise.smooth(next_action, 0);
-            }
-            let next_q = agent.critic_target.forward(
-                batch.next_scans.clone(),
-                batch.next_state.clone(),
-                next_action,
-            );
-            let q = agent.critic.forward(
-                batch.scans.clone(),
-                batch.state.clone(),
-                batch.action.clone(),
-            );
-            let (expected, _) = expected_priorities(&config, &batch, &[next_q], q);
+            let (mut agent, batch, expected, _) = steep_target_case(&config, 61, |a| {
+                if target_smoothing {
+                    TargetSmoothing::new(&config).draw(&a).smooth(a, 0)
+                } else {
+                    a
+                }
+            });
             assert_close(&agent.update(&batch).td_abs, &expected);
             priorities.push(expected);
         }
