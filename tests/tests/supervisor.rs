@@ -67,6 +67,14 @@ fn log_of(run: &TestRun, role: &str) -> String {
         .unwrap_or_default()
 }
 
+/// Whether actor-0, since its last start, has waited for weights and then begun acting (its
+/// log holds both, in that order).
+fn restarted_actor_acts(run: &TestRun) -> bool {
+    let log = log_of(run, "actor-0");
+    log.rfind("waiting for weights")
+        .is_some_and(|start| log[start..].contains("acting"))
+}
+
 #[test]
 fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
     let run = TestRun::new("sup-actor", &config());
@@ -91,18 +99,20 @@ fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
         restart_time < Duration::from_secs(2),
         "restart took {restart_time:?}"
     );
+    // The restarted actor waits for weights before acting: it logs both, in that order.
+    assert!(
+        wait_until(Duration::from_secs(120), || restarted_actor_acts(&run)),
+        "{}",
+        log_of(&run, "actor-0")
+    );
+    // Counted from when it acts: the learner can make updates on what the buffer holds
+    // while the restarted actor still waits.
     let before = updates(&run);
     assert!(
         wait_until(Duration::from_secs(120), || updates(&run) >= before + 40),
         "the learner stopped updating after the kill"
     );
     stop(&run, sup);
-    // The restarted actor waited for weights before acting: it logs both, in that order.
-    let log = log_of(&run, "actor-0");
-    let second_start = log
-        .rfind("waiting for weights")
-        .expect("restarted actor waited");
-    assert!(log[second_start..].contains("acting"), "{log}");
     let report = run.report::<ActorReport>(Role::Actor(0));
     assert!(report.weights_loaded >= 1);
     assert!(report.transitions_sent > 0);
@@ -392,6 +402,9 @@ fn ending_a_run_leaves_a_run_whose_id_extends_its_id_alone() {
     kill9(old);
     assert!(wait_until(Duration::from_secs(30), || {
         pids(&second)["actor-0"].as_u64().is_some_and(|p| p != old)
+    }));
+    assert!(wait_until(Duration::from_secs(120), || {
+        restarted_actor_acts(&second)
     }));
     let before = updates(&second);
     assert!(wait_until(Duration::from_secs(120), || updates(&second) >= before + 40));
