@@ -1,7 +1,11 @@
 //! `learner bench`: the time of one update on the configured network, on a fixed synthetic
-//! batch (random scans and states, uniform actions), and of its parts.
+//! batch (random scans and states, uniform actions; like for like with a PyTorch loop that
+//! reuses its batch), then on fresh batches made by a second thread as the learner's pipeline
+//! makes them in a run (the tensors new to the update's cache), and of the batch's conversion.
 
 use std::time::Instant;
+
+use crossbeam::channel;
 
 use serde::Serialize;
 
@@ -25,12 +29,17 @@ pub struct LearnerBench {
     pub batch: usize,
     /// Updates timed.
     pub updates: usize,
-    /// Median milliseconds per update.
+    /// Median milliseconds per update on the fixed batch.
     pub median_ms: f64,
-    /// Mean milliseconds per update.
+    /// Mean milliseconds per update on the fixed batch.
     pub mean_ms: f64,
-    /// 90th percentile.
+    /// 90th percentile on the fixed batch.
     pub p90_ms: f64,
+    /// Median milliseconds per update on fresh batches from a second thread (the update alone,
+    /// not the wait for the batch: what a run's `wall.update_ms` times).
+    pub fresh_median_ms: f64,
+    /// Mean milliseconds per update on fresh batches.
+    pub fresh_mean_ms: f64,
     /// Milliseconds to turn a sampled batch into tensors (the pipeline thread's share).
     pub batch_to_tensors_ms: f64,
 }
@@ -96,14 +105,8 @@ pub fn run(config: &Config, updates: usize) -> LearnerBench {
     for _ in 0..updates / 5 + 3 {
         agent.update(&batch);
     }
-    let mut times: Vec<f64> = (0..updates)
-        .map(|_| {
-            let t = Instant::now();
-            std::hint::black_box(agent.update(&batch));
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
+    let times = sorted_update_times(&mut agent, updates, || batch.clone());
+    let fresh = fresh_update_times(config, &mut agent, updates);
     let spec = NetworkSpec::acting(config);
     let parameters = match config.run.algorithm {
         Algorithm::Dqn => parameter_count(&throng_shared::network::QNetwork::new(&spec, &plain)),
@@ -117,8 +120,63 @@ pub fn run(config: &Config, updates: usize) -> LearnerBench {
         batch: config.batch_size(),
         updates,
         median_ms: times[times.len() / 2],
-        mean_ms: times.iter().sum::<f64>() / times.len() as f64,
+        mean_ms: mean(&times),
         p90_ms: times[times.len() * 9 / 10],
+        fresh_median_ms: fresh[fresh.len() / 2],
+        fresh_mean_ms: mean(&fresh),
         batch_to_tensors_ms,
     }
+}
+
+/// Distinct synthetic batches the fresh-batch timing cycles through.
+const FRESH_SOURCES: u64 = 8;
+
+/// `updates` updates, each on the batch `next()` gives, timed without `next()`: milliseconds,
+/// sorted.
+fn sorted_update_times(
+    agent: &mut Agent,
+    updates: usize,
+    mut next: impl FnMut() -> DeviceBatch,
+) -> Vec<f64> {
+    let mut times: Vec<f64> = (0..updates)
+        .map(|_| {
+            let batch = next();
+            let t = Instant::now();
+            std::hint::black_box(agent.update(&batch));
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times
+}
+
+/// The update times on fresh batches: a second thread fills and converts them as the
+/// pipeline does (`learner.prefetch` ahead), cycling through `FRESH_SOURCES` synthetic ones.
+fn fresh_update_times(config: &Config, agent: &mut Agent, updates: usize) -> Vec<f64> {
+    let sources: Vec<_> = (0..FRESH_SOURCES)
+        .map(|i| synthetic_batch(config, config.batch_size(), 3 + i))
+        .collect();
+    let (tx, rx) = channel::bounded(config.learner.prefetch.max(1));
+    std::thread::scope(|scope| {
+        scope.spawn(move || {
+            let mut host = HostBatch::new(config);
+            let plain = device(config.learner.backend);
+            for items in sources.iter().cycle() {
+                host.fill(items);
+                if tx.send(host.to_device(&plain)).is_err() {
+                    break;
+                }
+            }
+        });
+        let times = sorted_update_times(agent, updates, || {
+            rx.recv()
+                .expect("the batch thread runs until the receiver goes")
+        });
+        drop(rx);
+        times
+    })
+}
+
+fn mean(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len() as f64
 }

@@ -26,7 +26,9 @@ use crate::pipeline::{Delivery, Demand, Fetched, Pipeline};
 use crate::plots::Plots;
 use throng_shared::config::Config;
 use throng_shared::run::checkpoint::POLICY_FILE;
-use throng_shared::run::{LearnerRecord, LearnerReport, Record, Role, RunDir, WallClock};
+use throng_shared::run::{
+    LearnerRecord, LearnerReport, Record, Role, RunDir, TimeShares, WallClock,
+};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_PRIORITY_UPDATES, RunNamespace};
 use throng_shared::weights::{self, PolicyFile, Publication};
@@ -328,6 +330,7 @@ impl Learner {
                         }
                     };
                     data_wait += wait.elapsed();
+                    period.spent.data_wait += wait.elapsed();
                     let Delivery::Batch(fetched) = delivery else {
                         break; // below min_size: this round makes no updates
                     };
@@ -341,7 +344,9 @@ impl Learner {
                 }
                 pending_episodes.sort_by_key(|e| (e.round, e.actor_id, e.env_id, e.episode));
                 self.record_episodes(&mut pending_episodes, &mut period, &mut records)?;
-                self.publish_weights(&weights_pub)?;
+                timed(&mut period.spent.weights, || {
+                    self.publish_weights(&weights_pub)
+                })?;
                 let clock = (started, data_wait);
                 self.report(
                     &mut period,
@@ -361,6 +366,7 @@ impl Learner {
             let wait = Instant::now();
             let delivery = pipeline.next(Duration::from_millis(10))?;
             data_wait += wait.elapsed();
+            period.spent.data_wait += wait.elapsed();
             if let Some(Delivery::Batch(fetched)) = delivery {
                 self.learn(&fetched, &mut fixed_states, &priorities_pub, &mut period)?;
                 if self
@@ -368,7 +374,9 @@ impl Learner {
                     .updates
                     .is_multiple_of(self.config.learner.publish_interval)
                 {
-                    self.publish_weights(&weights_pub)?;
+                    timed(&mut period.spent.weights, || {
+                        self.publish_weights(&weights_pub)
+                    })?;
                 }
                 let by_time =
                     checkpoint_every.is_some_and(|every| last_checkpoint.elapsed() >= every);
@@ -378,13 +386,13 @@ impl Learner {
                         .updates
                         .is_multiple_of(self.config.learner.checkpoint_interval)
                 {
-                    self.checkpoint()?;
+                    timed(&mut period.spent.checkpoints, || self.checkpoint())?;
                     last_checkpoint = Instant::now();
                 }
             }
             if last_plot.elapsed() >= plot_every {
                 last_plot = Instant::now();
-                records.plots.draw();
+                timed(&mut period.spent.records, || records.plots.draw());
             }
             if period.started.elapsed() >= report_every {
                 let clock = (started, data_wait);
@@ -454,6 +462,7 @@ impl Learner {
         period: &mut Period,
         records: &mut Records,
     ) -> Result<()> {
+        let started = Instant::now();
         for e in pending.drain(..) {
             self.state.episodes += 1;
             self.state.env_steps += u64::from(e.steps);
@@ -462,6 +471,7 @@ impl Learner {
                 .metrics
                 .write(&Record::Episode(episode_record(&e)))?;
         }
+        period.spent.records += started.elapsed();
         Ok(())
     }
 
@@ -479,8 +489,10 @@ impl Learner {
             self.config.laser.max_range,
             self.agent.is_continuous(),
         );
-        let out = self.update(&fetched.batch);
-        self.send_priorities(priorities, &fetched.batch.keys, &out)?;
+        let out = timed(&mut period.spent.update, || self.update(&fetched.batch));
+        timed(&mut period.spent.priorities, || {
+            self.send_priorities(priorities, &fetched.batch.keys, &out)
+        })?;
         period.add(&out);
         Ok(())
     }
@@ -496,11 +508,14 @@ impl Learner {
         records: &mut Records,
         status: &Publisher<Ipc, LearnerStatus, ()>,
     ) -> Result<()> {
+        let started = Instant::now();
         let record = self.learner_record(period, replay, fixed, clock.0, clock.1);
         records.plots.add_learner(&record);
         self.send_status(status, &record);
         records.metrics.write(&Record::Learner(Box::new(record)))?;
         records.metrics.flush()?;
+        // The period has been reset: the report's own time counts in the next one.
+        period.spent.records += started.elapsed();
         Ok(())
     }
 
@@ -533,6 +548,8 @@ impl Learner {
                 updates_per_s: period.updates as f64 / period_s,
                 env_steps_per_s: period.window.steps as f64 / period_s,
                 data_wait: data_wait.as_secs_f64() / elapsed,
+                update_ms: period.spent.update.as_secs_f64() * 1e3 / n,
+                spent: period.spent.shares(period_s),
             },
             ..LearnerRecord::default()
         };
@@ -634,6 +651,41 @@ struct Period {
     mean_q: f64,
     grad_norm: f64,
     window: EpisodeWindow,
+    spent: Spent,
+}
+
+/// Where the main thread spent a period ([`TimeShares`] as durations).
+#[derive(Default)]
+struct Spent {
+    update: Duration,
+    data_wait: Duration,
+    priorities: Duration,
+    weights: Duration,
+    checkpoints: Duration,
+    records: Duration,
+}
+
+impl Spent {
+    /// As shares of a period of `seconds`.
+    fn shares(&self, seconds: f64) -> TimeShares {
+        let share = |d: Duration| d.as_secs_f64() / seconds;
+        TimeShares {
+            update: share(self.update),
+            data_wait: share(self.data_wait),
+            priorities: share(self.priorities),
+            weights: share(self.weights),
+            checkpoints: share(self.checkpoints),
+            records: share(self.records),
+        }
+    }
+}
+
+/// `f()`, its wall time added to `slot`.
+fn timed<T>(slot: &mut Duration, f: impl FnOnce() -> T) -> T {
+    let started = Instant::now();
+    let result = f();
+    *slot += started.elapsed();
+    result
 }
 
 impl Period {
@@ -645,6 +697,7 @@ impl Period {
             mean_q: 0.0,
             grad_norm: 0.0,
             window: EpisodeWindow::default(),
+            spent: Spent::default(),
         }
     }
 

@@ -55,7 +55,8 @@ enum Command {
         #[arg(required = true)]
         runs: Vec<PathBuf>,
     },
-    /// Time one update of the configured network (DQN, DDPG and TD3) on a synthetic batch.
+    /// Time one update of the configured network (DQN, DDPG and TD3) on a fixed synthetic batch,
+    /// then on fresh ones made by a second thread as in a run.
     Bench {
         #[command(flatten)]
         config: ConfigFiles,
@@ -140,12 +141,14 @@ fn run(cli: Cli) -> Result<()> {
                     println!("{}", serde_json::to_string(&result)?);
                 } else {
                     println!(
-                        "{}: {:.2} ms median per update ({:.2} mean, {:.2} p90) over {} updates; batch {}, {} parameters, {:?} backend; batch → tensors {:.3} ms",
+                        "{}: {:.2} ms median per update ({:.2} mean, {:.2} p90) over {} updates; fresh batches from a second thread {:.2} ms median ({:.2} mean); batch {}, {} parameters, {:?} backend; batch → tensors {:.3} ms",
                         result.algorithm,
                         result.median_ms,
                         result.mean_ms,
                         result.p90_ms,
                         result.updates,
+                        result.fresh_median_ms,
+                        result.fresh_mean_ms,
                         result.batch,
                         result.parameters,
                         c.learner.backend,

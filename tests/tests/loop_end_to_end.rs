@@ -1,7 +1,7 @@
 //! The whole loop as separate processes: 1 replay server, 1 learner, 2 actors.
 
 use std::time::Duration;
-use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role};
+use throng_shared::run::{ActorReport, LearnerReport, Record, ReplayReport, Role};
 use throng_tests::{SMALL, TestRun, wait_until};
 
 #[test]
@@ -73,6 +73,41 @@ fn transitions_flow_without_loss_the_learner_updates_and_weights_reach_the_actor
         );
     }
     assert!(run.report::<LearnerReport>(Role::Learner).updates > 0);
+    // Each record says where the learner's time went: the updates' share is their count times
+    // their mean time, and the shares add up to no more than the period.
+    let periods: Vec<_> = run
+        .metrics()
+        .into_iter()
+        .filter_map(|r| match r {
+            Record::Learner(l) if l.wall.updates_per_s > 0.0 => Some(l.wall),
+            _ => None,
+        })
+        .collect();
+    assert!(!periods.is_empty());
+    for wall in &periods {
+        let s = &wall.spent;
+        let shares = [
+            s.update,
+            s.data_wait,
+            s.priorities,
+            s.weights,
+            s.checkpoints,
+            s.records,
+        ];
+        assert!(wall.update_ms > 0.0, "{wall:?}");
+        let expected = wall.update_ms * wall.updates_per_s / 1e3;
+        assert!(
+            (s.update - expected).abs() < 1e-6 + 1e-3 * expected,
+            "{wall:?}"
+        );
+        assert!(shares.iter().all(|v| *v >= 0.0), "{wall:?}");
+        assert!(shares.iter().sum::<f64>() <= 1.01, "{wall:?}");
+    }
+    assert!(
+        periods
+            .iter()
+            .any(|w| w.spent.priorities > 0.0 && w.spent.weights > 0.0)
+    );
     assert!(
         run.shm_files().is_empty(),
         "left in /dev/shm: {:?}",

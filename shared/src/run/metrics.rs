@@ -22,7 +22,7 @@
 //! | `charts/pedestrians` | learner | the curriculum's current crowd size |
 //! | `actor/weight_lag` | learner | mean versions between the learner's newest weights and the ones that acted |
 //! | `replay/size` | learner | transitions in the replay table |
-//! | `wall` | learner | wall-clock figures: `time_s`, `updates_per_s`, `env_steps_per_s`, `data_wait` (share of time waiting for batches) |
+//! | `wall` | learner | wall-clock figures: `time_s`, `updates_per_s`, `env_steps_per_s`, `data_wait` (share of time waiting for batches since the start), `update_ms` (the update alone, mean of the period), `spent` (the period's shares: `update`, `data_wait`, `priorities`, `weights`, `checkpoints`, `records`) |
 //! | `eval/*` | eval | greedy evaluation: rates, `mean_return`, `q_return_gap` (mean |Q(s, a) − discounted return|, thesis Fig. 4.4) |
 //! | (episode fields) | episode | one finished episode of an actor |
 //!
@@ -182,6 +182,30 @@ pub struct WallClock {
     pub env_steps_per_s: f64,
     /// Share of the learner's time spent waiting for batches.
     pub data_wait: f64,
+    /// Mean milliseconds of the update alone in the period (what `learner bench` times).
+    #[serde(default)]
+    pub update_ms: f64,
+    /// Where the learner's main thread spent the period, as shares of it.
+    #[serde(default)]
+    pub spent: TimeShares,
+}
+
+/// Shares of a report period on the learner's main thread; what they leave of 1 went to the
+/// loop itself (receiving episodes and statistics, connecting subscribers).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimeShares {
+    /// Updates.
+    pub update: f64,
+    /// Waiting for the next batch.
+    pub data_wait: f64,
+    /// Sending the new priorities.
+    pub priorities: f64,
+    /// Publishing weights.
+    pub weights: f64,
+    /// Writing checkpoints.
+    pub checkpoints: f64,
+    /// Episodes, metrics, plots and the status line.
+    pub records: f64,
 }
 
 /// One greedy evaluation.

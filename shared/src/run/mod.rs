@@ -20,7 +20,8 @@ mod metrics;
 mod report;
 
 pub use metrics::{
-    DISCOMFORT_DISTANCE, EpisodeRecord, EvalRecord, LearnerRecord, Record, WallClock, read_metrics,
+    DISCOMFORT_DISTANCE, EpisodeRecord, EvalRecord, LearnerRecord, Record, TimeShares, WallClock,
+    read_metrics,
 };
 pub use report::{
     ActorReport, EvalSummary, LearnerReport, ReplayReport, Report, Role, RunFileError,
