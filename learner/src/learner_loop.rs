@@ -497,8 +497,9 @@ impl Learner {
         Ok(())
     }
 
-    /// Ends the report period: its record goes to the metrics, the plots and the status
-    /// service. `clock`: when the learner started, and how long it has waited for data.
+    /// Ends the report period and starts the next: the ended one's record goes to the
+    /// metrics, the plots and the status service. `clock`: when the learner started, and how
+    /// long it has waited for data.
     fn report(
         &mut self,
         period: &mut Period,
@@ -508,13 +509,14 @@ impl Learner {
         records: &mut Records,
         status: &Publisher<Ipc, LearnerStatus, ()>,
     ) -> Result<()> {
+        // The next period starts now and holds the report's own time.
         let started = Instant::now();
-        let record = self.learner_record(period, replay, fixed, clock.0, clock.1);
+        let mut ended = std::mem::replace(period, Period::new());
+        let record = self.learner_record(&mut ended, replay, fixed, clock.0, clock.1);
         records.plots.add_learner(&record);
         self.send_status(status, &record);
         records.metrics.write(&Record::Learner(Box::new(record)))?;
         records.metrics.flush()?;
-        // The period has been reset: the report's own time counts in the next one.
         period.spent.records += started.elapsed();
         Ok(())
     }
@@ -578,7 +580,6 @@ impl Learner {
             weights = self.state.weights_version,
             "report"
         );
-        *period = Period::new();
         record
     }
 }
