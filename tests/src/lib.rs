@@ -122,6 +122,15 @@ impl TestRun {
             .sum()
     }
 
+    /// Whether actor `actor` of this run, since its last start, has waited for weights and
+    /// then begun acting (its log holds both, in that order).
+    pub fn actor_acts(&self, actor: u32) -> bool {
+        let log = std::fs::read_to_string(self.run_dir().join(format!("logs/actor-{actor}.log")))
+            .unwrap_or_default();
+        log.rfind("waiting for weights")
+            .is_some_and(|start| log[start..].contains("acting"))
+    }
+
     /// The records of `metrics.jsonl` (none before the learner writes it; a line cut short
     /// is skipped).
     pub fn metrics(&self) -> Vec<Record> {

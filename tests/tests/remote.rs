@@ -52,12 +52,9 @@ fn remote_actors_deliver_every_transition_through_the_bridge() {
     // The learner trains on the local actor's data from the start, so count from the moment both
     // remote actors act (the learner can be hundreds of updates in by then). Weights are
     // published every 5 updates: 100 updates more are 20 versions for the remote actors.
-    let acting = |i: u32| {
-        let log = actor_host.run_dir().join(format!("logs/actor-{i}.log"));
-        std::fs::read_to_string(log).is_ok_and(|text| text.contains("acting version="))
-    };
     assert!(
-        wait_until(Duration::from_secs(240), || acting(1) && acting(2)),
+        wait_until(Duration::from_secs(240), || actor_host.actor_acts(1)
+            && actor_host.actor_acts(2)),
         "the remote actors never acted\nlearner host:\n{}\nactor host:\n{}",
         learner_host.log_text(),
         remote.log_text()

@@ -67,14 +67,6 @@ fn log_of(run: &TestRun, role: &str) -> String {
         .unwrap_or_default()
 }
 
-/// Whether actor-0, since its last start, has waited for weights and then begun acting (its
-/// log holds both, in that order).
-fn restarted_actor_acts(run: &TestRun) -> bool {
-    let log = log_of(run, "actor-0");
-    log.rfind("waiting for weights")
-        .is_some_and(|start| log[start..].contains("acting"))
-}
-
 #[test]
 fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
     let run = TestRun::new("sup-actor", &config());
@@ -101,7 +93,7 @@ fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
     );
     // The restarted actor waits for weights before acting: it logs both, in that order.
     assert!(
-        wait_until(Duration::from_secs(120), || restarted_actor_acts(&run)),
+        wait_until(Duration::from_secs(120), || run.actor_acts(0)),
         "{}",
         log_of(&run, "actor-0")
     );
@@ -404,7 +396,7 @@ fn ending_a_run_leaves_a_run_whose_id_extends_its_id_alone() {
         pids(&second)["actor-0"].as_u64().is_some_and(|p| p != old)
     }));
     assert!(wait_until(Duration::from_secs(120), || {
-        restarted_actor_acts(&second)
+        second.actor_acts(0)
     }));
     let before = updates(&second);
     assert!(wait_until(Duration::from_secs(120), || updates(&second) >= before + 40));
