@@ -145,6 +145,7 @@ pub fn summarize(
         .filter(|r| r.outcome == Outcome::Success)
         .collect();
     let steps: u64 = results.iter().map(|r| u64::from(r.summary.steps)).sum();
+    let per_episode = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>() / n;
     let danger_steps: u32 = results.iter().map(|r| r.summary.danger_steps).sum();
     EvalSummary {
         policy: policy.to_string(),
@@ -182,6 +183,9 @@ pub fn summarize(
                 .sum::<f64>()
                 / f64::from(danger_steps)
         }),
+        intrusion_ratio: per_episode(&|r| {
+            f64::from(r.summary.intrusion_steps) / f64::from(r.summary.steps.max(1))
+        }),
         mean_min_gap: mean(
             results
                 .iter()
@@ -190,6 +194,34 @@ pub fn summarize(
                 .collect(),
         ),
         mean_path_length: mean(successes.iter().map(|r| r.summary.path_length).collect()),
+        spl: per_episode(&|r| {
+            r.summary
+                .conduct
+                .spl(r.outcome == Outcome::Success, r.summary.path_length)
+        }),
+        path_irregularity: per_episode(&|r| r.summary.conduct.irregularity()),
+        mean_acceleration: per_episode(&|r| r.summary.conduct.mean_accel()),
+        max_acceleration: per_episode(&|r| r.summary.conduct.accel_max),
+        mean_jerk: per_episode(&|r| r.summary.conduct.mean_jerk()),
+        max_jerk: per_episode(&|r| r.summary.conduct.jerk_max),
+        min_time_to_collision: mean(
+            results
+                .iter()
+                .map(|r| r.summary.conduct.min_ttc)
+                .filter(|t| t.is_finite())
+                .collect(),
+        ),
+        intrusions_robot_approached: results
+            .iter()
+            .map(|r| f64::from(r.summary.conduct.intrusions_by_robot))
+            .sum::<f64>()
+            / steps.max(1) as f64,
+        intrusions_person_approached: results
+            .iter()
+            .map(|r| f64::from(r.summary.conduct.intrusions_by_person))
+            .sum::<f64>()
+            / steps.max(1) as f64,
+        time_stalled: per_episode(&|r| r.summary.conduct.stalled_time),
     }
 }
 

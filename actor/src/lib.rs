@@ -19,6 +19,7 @@
 pub mod evaluation;
 pub mod policy;
 pub mod process;
+pub mod record;
 pub mod sim;
 pub mod tools;
 

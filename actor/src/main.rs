@@ -9,10 +9,9 @@ use throng_actor::policy::{OrcaRobot, Policy, SocialForceRobot, load_learned};
 use throng_actor::process::actor::check_identity;
 use throng_actor::process::{evaluator, yield_to_learner};
 use throng_actor::sim::robot::ActionGrid;
-use throng_actor::tools::protocol::Protocol;
 use throng_actor::tools::{bench, render, tune};
 use throng_actor::{Actor, ActorIdentity, Env};
-use throng_shared::config::{ConfigArgs, ConfigFiles, ScenarioKind};
+use throng_shared::config::{ConfigArgs, ConfigFiles, Protocol, ScenarioKind};
 use throng_shared::network::device;
 use throng_shared::run::RunDir;
 use throng_shared::seed::Rng;
@@ -61,7 +60,12 @@ impl PolicyConfig for ConfigFiles {
 struct ScenarioArgs {
     /// A named protocol laid over the configuration before --scenario and --pedestrians:
     /// `crowdnav` = CrowdNav's test (circle crossing, radius 4 m, 5 ORCA humans who do not see
-    /// the robot, 25 s limit; eval runs 500 test cases unless --episodes says otherwise).
+    /// the robot, 25 s limit); `crowdnav-plus` = CrowdNav++'s (open 12 x 12 m arena, 20 ORCA
+    /// humans who do not see the robot and are replaced when they arrive, 49 s limit);
+    /// `square-crossing` = CrowdNav's square crossing with 10 such humans; `hallway` = the
+    /// thesis's hallway (10 social-force people who see the robot, 60 s). All but the hallway
+    /// pin the robot's speed limit to 1.0 m/s; eval runs 500 test cases (the hallway 200)
+    /// unless --episodes says otherwise.
     #[arg(long, value_enum)]
     protocol: Option<Protocol>,
     /// The scenario (default: the configuration's).
@@ -143,6 +147,10 @@ enum Command {
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
+        /// Also write the evaluation record to FILE: the policy's checksum, the protocol, the
+        /// seed, the summary, one line per episode and the resolved configuration (text).
+        #[arg(long, value_name = "FILE")]
+        record: Option<PathBuf>,
     },
     /// Draw one episode top-down: a PNG, or an animated GIF.
     Render {
@@ -286,7 +294,9 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             threads,
             json,
+            record,
         } => {
+            let protocol = scenario.protocol;
             let episodes = episodes.unwrap_or(scenario.protocol.map_or(200, Protocol::episodes));
             let config = scenario.apply(&config.load_for(&policy)?)?;
             let make = make_policy(&policy, &config)?;
@@ -301,6 +311,9 @@ fn run(cli: Cli) -> Result<()> {
             bar.finish_and_clear();
             let summary = summarize(&results, &policy, &config, seed);
             let failures = failures(&results, seed);
+            if let Some(file) = record {
+                write_record(&file, &policy, protocol, &config, seed, &summary, &results)?;
+            }
             if json {
                 let mut value = serde_json::to_value(&summary)?;
                 value["failures"] = serde_json::to_value(&failures)?;
@@ -413,6 +426,47 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 /// [`yield_to_learner`] when `actor.yield_to_learner` asks for it; a refusal only costs speed.
+/// Writes the evaluation record of `results` to `file` (see `throng_actor::record`).
+fn write_record(
+    file: &Path,
+    policy: &str,
+    protocol: Option<Protocol>,
+    config: &Config,
+    seed: u64,
+    summary: &throng_shared::run::EvalSummary,
+    results: &[throng_actor::evaluation::EpisodeResult],
+) -> Result<()> {
+    let policy_xxh3 = match throng_actor::policy::find_policy_file(Path::new(policy)) {
+        Some(path) if !matches!(policy, "sfm" | "orca" | "random") => {
+            let bytes = std::fs::read(&path)
+                .with_context(|| format!("reading {} for its checksum", path.display()))?;
+            Some(throng_shared::checksum::checksum(&bytes))
+        }
+        _ => None,
+    };
+    let command = std::env::args()
+        .map(|a| if a.contains(' ') { format!("'{a}'") } else { a })
+        .collect::<Vec<_>>()
+        .join(" ");
+    let header = throng_actor::record::RecordHeader {
+        command: &command,
+        policy,
+        policy_xxh3,
+        protocol: protocol.map(Protocol::name),
+        config,
+        seed,
+    };
+    let text = throng_actor::record::render(&header, summary, results);
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    // Written beside and renamed, so a failed write never leaves half a record.
+    let partial = file.with_extension("partial");
+    std::fs::write(&partial, text).with_context(|| format!("writing {}", partial.display()))?;
+    std::fs::rename(&partial, file).with_context(|| format!("writing {}", file.display()))?;
+    Ok(())
+}
+
 fn yield_to_learner_if_configured(config: &Config) {
     if config.actor.yield_to_learner
         && let Err(e) = yield_to_learner()

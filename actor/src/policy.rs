@@ -19,6 +19,61 @@ use throng_shared::run::checkpoint::{
 use throng_shared::seed::Rng;
 use throng_shared::weights;
 
+/// What a baseline robot knows of the people: everyone exactly, or with
+/// `baseline.sensor_range` > 0 (CrowdNav++'s robots) those whose edge is within the range and
+/// the others where it last saw them, moving on at their last velocity (CrowdNav++'s "plan A";
+/// someone never seen is not there).
+#[derive(Debug, Clone)]
+struct Perception {
+    range: f64,
+    seen: Vec<Option<Neighbour>>,
+    people: Vec<Neighbour>,
+}
+
+impl Perception {
+    fn new(config: &BaselineConfig) -> Self {
+        Self {
+            range: config.sensor_range,
+            seen: Vec::new(),
+            people: Vec::new(),
+        }
+    }
+
+    /// The people as the robot knows them now.
+    fn observe(&mut self, env: &Env) -> &[Neighbour] {
+        let crowd = env.crowd();
+        let robot = env.robot();
+        let person = |i: usize| Neighbour {
+            position: crowd.position[i],
+            velocity: crowd.velocity[i],
+            radius: crowd.radius(),
+        };
+        self.people.clear();
+        if self.range <= 0.0 {
+            self.people.extend((0..crowd.len()).map(person));
+            return &self.people;
+        }
+        if env.summary().steps == 0 {
+            self.seen.clear();
+        }
+        self.seen.resize(crowd.len(), None);
+        let dt = env.step_time();
+        for (i, seen) in self.seen.iter_mut().enumerate() {
+            let gap = (crowd.position[i] - robot.position).norm() - robot.radius() - crowd.radius();
+            *seen = if gap <= self.range {
+                Some(person(i))
+            } else {
+                seen.map(|n| Neighbour {
+                    position: n.position + n.velocity * dt,
+                    ..n
+                })
+            };
+            self.people.extend(*seen);
+        }
+        &self.people
+    }
+}
+
 /// The Social Force robot.
 #[derive(Debug, Clone)]
 pub struct SocialForceRobot {
@@ -26,6 +81,7 @@ pub struct SocialForceRobot {
     limits: RobotConfig,
     step_time: f64,
     near: Vec<u32>,
+    perception: Perception,
 }
 
 impl SocialForceRobot {
@@ -36,6 +92,7 @@ impl SocialForceRobot {
             limits: config.robot.clone(),
             step_time: config.episode.step_time,
             near: Vec::new(),
+            perception: Perception::new(&config.baseline),
         }
     }
 
@@ -56,10 +113,9 @@ impl SocialForceRobot {
         };
         let mut force = (desired - velocity) / p.tau;
 
-        let crowd = env.crowd();
-        let contact = robot.radius() + crowd.radius();
-        for q in &crowd.position {
-            let d = position - q;
+        for person in self.perception.observe(env) {
+            let contact = robot.radius() + person.radius;
+            let d = position - person.position;
             let dist = d.norm();
             if dist > 1e-9 {
                 force += d * (p.person_strength * ((contact - dist) / p.person_range).exp() / dist);
@@ -87,13 +143,15 @@ impl SocialForceRobot {
     }
 }
 
-/// The ORCA robot (CrowdNav's ORCA baseline): the velocity ORCA picks against every person,
-/// seen exactly, as if they shared the avoidance (they do not when the robot is invisible).
+/// The ORCA robot (CrowdNav's ORCA baseline): the velocity ORCA picks against every person it
+/// knows of (everyone, seen exactly, unless `baseline.sensor_range` limits it), as if they
+/// shared the avoidance (they do not when the robot is invisible).
 #[derive(Debug, Clone)]
 pub struct OrcaRobot {
     orca: Orca,
     max_speed: f64,
     bodies: Vec<Neighbour>,
+    perception: Perception,
 }
 
 impl OrcaRobot {
@@ -103,26 +161,20 @@ impl OrcaRobot {
             orca: Orca::new(&config.crowd.orca),
             max_speed: config.robot.max_speed,
             bodies: Vec::new(),
+            perception: Perception::new(&config.baseline),
         }
     }
 
     /// The command for the current state of `env`.
     pub fn act(&mut self, env: &Env) -> Command {
         let robot = env.robot();
-        let crowd = env.crowd();
         self.bodies.clear();
         self.bodies.push(Neighbour {
             position: robot.position,
             velocity: robot.world_velocity(),
             radius: robot.radius(),
         });
-        for (&position, &velocity) in crowd.position.iter().zip(&crowd.velocity) {
-            self.bodies.push(Neighbour {
-                position,
-                velocity,
-                radius: crowd.radius(),
-            });
-        }
+        self.bodies.extend_from_slice(self.perception.observe(env));
         let v = self.orca.velocity(
             0,
             &self.bodies,

@@ -135,6 +135,14 @@ impl Crowd {
         self.desired_speed.push(desired_speed);
     }
 
+    /// Puts a new pedestrian at rest in place of pedestrian `index`.
+    pub fn replace(&mut self, index: usize, position: Vec2, goal: Vec2, desired_speed: f64) {
+        self.position[index] = position;
+        self.velocity[index] = Vec2::zeros();
+        self.goal[index] = goal;
+        self.desired_speed[index] = desired_speed;
+    }
+
     /// Advances every pedestrian by `dt`, reacting to each other, to `robot` (if given) and to
     /// the walls of `map`. Every new velocity is computed from the state at the start of the
     /// step.

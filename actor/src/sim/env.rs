@@ -4,14 +4,19 @@
 //! A step: the robot and the pedestrians advance together in `pedestrians.substeps` sub-steps
 //! (collisions and arrival are checked after each), the laser scans, the observation shifts in the new
 //! scan, and the reward and the episode's statistics are updated. Nothing is allocated per step.
+//!
+//! An environment holds one world (a scenario with its crowd, visibility and limits), or with
+//! `[mix]` several, and lays each episode in one of them, drawn by weight from the episode's
+//! seed; the robot, laser and reward are the same in every world.
 
+use crate::sim::conduct::{Conduct, Person, RobotStep};
 use crate::sim::crowd::{Body, Crowd};
 use crate::sim::geometry::{Vec2, rotate};
 use crate::sim::laser::{Disc, Laser};
 use crate::sim::reward::{StepEvents, reward};
 use crate::sim::robot::{Command, Robot};
 use crate::sim::scenario::Scenario;
-use throng_shared::config::{Config, EpisodeConfig, RewardConfig};
+use throng_shared::config::{Config, RewardConfig};
 use throng_shared::run::DISCOMFORT_DISTANCE;
 use throng_shared::seed::{Rng, mix64};
 use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM};
@@ -36,10 +41,14 @@ impl StepResult {
 /// the steps closer than this.
 pub const DANGER_DISTANCE: f64 = 0.2;
 
+/// CrowdNav++'s discomfort distance (edge to edge): its "intrusion ratio" is the share of an
+/// episode's steps closer than this.
+pub const INTRUSION_DISTANCE: f64 = 0.25;
+
 impl EpisodeSummary {
     /// The statistics of an episode that starts with `min_gap` to the nearest of
     /// `pedestrians` people.
-    fn start(min_gap: f64, pedestrians: u32) -> Self {
+    fn start(min_gap: f64, pedestrians: u32, straight: f64) -> Self {
         Self {
             steps: 0,
             total_reward: 0.0,
@@ -48,6 +57,8 @@ impl EpisodeSummary {
             discomfort_steps: 0,
             danger_steps: 0,
             danger_gap_sum: 0.0,
+            intrusion_steps: 0,
+            conduct: Conduct::start(straight),
             outcome: None,
             pedestrians,
         }
@@ -71,27 +82,63 @@ pub struct EpisodeSummary {
     pub danger_steps: u32,
     /// The sum over those steps of the smallest gap.
     pub danger_gap_sum: f64,
+    /// Steps with a person within CrowdNav++'s discomfort distance, [`INTRUSION_DISTANCE`].
+    pub intrusion_steps: u32,
+    /// The field's measures of the robot's motion (SPL, irregularity, jerk, time to collision,
+    /// intrusions by whom, time stalled).
+    pub conduct: Conduct,
     /// The ending, once there is one.
     pub outcome: Option<Outcome>,
     /// Pedestrians in the episode.
     pub pedestrians: u32,
 }
 
+/// One world an environment lays episodes in: a scenario with its crowd and its limits.
+#[derive(Debug, Clone)]
+struct World {
+    scenario: Scenario,
+    crowd: Crowd,
+    robot_visible: bool,
+    substeps: u32,
+    max_steps: u32,
+    goal_tolerance: f64,
+    goal_tolerance_ped: f64,
+    /// A mixture's world: its crowd range and weight (`[mix]`); none for the only world.
+    mix: Option<([usize; 2], f64)>,
+}
+
+impl World {
+    fn new(config: &Config, mix: Option<([usize; 2], f64)>) -> Self {
+        let episode = &config.episode;
+        Self {
+            scenario: Scenario::new(config),
+            crowd: Crowd::new(&config.pedestrians, &config.crowd),
+            robot_visible: config.scenario.robot_visible,
+            substeps: config.pedestrians.substeps,
+            max_steps: (episode.max_time / episode.step_time).round() as u32,
+            goal_tolerance: episode.goal_tolerance,
+            goal_tolerance_ped: config.pedestrians.goal_tolerance,
+            mix,
+        }
+    }
+}
+
+/// Mixed into an episode's seed for the generator that draws its world and crowd size.
+const WORLD_STREAM: u64 = 0x776f_726c_645f_6d69;
+
 /// One simulated environment.
 #[derive(Debug, Clone)]
 pub struct Env {
-    episode: EpisodeConfig,
+    step_time: f64,
     reward: RewardConfig,
-    substeps: u32,
-    max_steps: u32,
-    robot_visible: bool,
-    scenario: Scenario,
-    crowd: Crowd,
+    worlds: Vec<World>,
+    /// The world of the current episode.
+    world: usize,
     robot: Robot,
     goal: Vec2,
     laser: Laser,
+    /// The crowd size of the following episodes (a mixture's cap).
     pedestrians: usize,
-    goal_tolerance_ped: f64,
     rng: Rng,
     seed: u64,
     observation: Observation,
@@ -103,23 +150,29 @@ pub struct Env {
 }
 
 impl Env {
-    /// An environment of `config`; call [`Env::reset`] before stepping.
+    /// An environment of `config` (of its `[mix]`'s worlds, if any); call [`Env::reset`]
+    /// before stepping.
     pub fn new(config: &Config) -> Self {
-        let scenario = Scenario::new(config);
         let pedestrians = config.scenario.pedestrians;
-        let episode = config.episode.clone();
-        let max_steps = (episode.max_time / episode.step_time).round() as u32;
+        let worlds: Vec<World> = if config.mix.worlds.is_empty() {
+            vec![World::new(config, None)]
+        } else {
+            config
+                .mix
+                .worlds
+                .iter()
+                .map(|w| World::new(&w.apply(config), Some((w.pedestrians, w.weight))))
+                .collect()
+        };
         Self {
+            step_time: config.episode.step_time,
             reward: config.reward.clone(),
-            substeps: config.pedestrians.substeps,
-            max_steps,
-            robot_visible: config.scenario.robot_visible,
-            crowd: Crowd::new(&config.pedestrians, &config.crowd),
+            worlds,
+            world: 0,
             robot: Robot::new(&config.robot, Vec2::zeros(), 0.0),
             goal: Vec2::zeros(),
             laser: Laser::new(&config.laser),
             pedestrians,
-            goal_tolerance_ped: config.pedestrians.goal_tolerance,
             rng: Rng::new(0),
             seed: 0,
             observation: Observation {
@@ -131,28 +184,52 @@ impl Env {
             discs: Vec::with_capacity(pedestrians + 1),
             near: Vec::new(),
             distance: 0.0,
-            summary: EpisodeSummary::start(f64::INFINITY, 0),
-            episode,
-            scenario,
+            summary: EpisodeSummary::start(f64::INFINITY, 0, 0.0),
         }
     }
 
-    /// Sets the crowd size of the following episodes (the curriculum).
+    /// Sets the crowd size of the following episodes (the curriculum); in a mixture, the most
+    /// any world's draw may give.
     pub fn set_pedestrians(&mut self, n: usize) {
         self.pedestrians = n;
+    }
+
+    /// The world and crowd size of the episode of `seed`: the only world with the set crowd,
+    /// or a mixture's world drawn by weight with its crowd drawn from its range (capped).
+    fn draw_world(&self, seed: u64) -> (usize, usize) {
+        if self.worlds.len() == 1 && self.worlds[0].mix.is_none() {
+            return (0, self.pedestrians);
+        }
+        let mut rng = Rng::new(mix64(seed ^ WORLD_STREAM));
+        let total: f64 = self.worlds.iter().filter_map(|w| w.mix).map(|m| m.1).sum();
+        let mut at = rng.range(0.0, total);
+        let mut index = self.worlds.len() - 1;
+        for (i, w) in self.worlds.iter().enumerate() {
+            let weight = w.mix.map_or(0.0, |m| m.1);
+            if at < weight {
+                index = i;
+                break;
+            }
+            at -= weight;
+        }
+        let [lo, hi] = self.worlds[index].mix.map_or([0, 0], |m| m.0);
+        let n = lo + rng.below((hi - lo + 1) as u64) as usize;
+        (index, n.min(self.pedestrians))
     }
 
     /// Starts the episode of `seed` and returns its first observation.
     pub fn reset(&mut self, seed: u64) -> &Observation {
         self.seed = seed;
         self.rng = Rng::new(seed);
-        let layout = self
-            .scenario
-            .spawn(&mut self.rng, self.pedestrians, &mut self.crowd);
+        let (world, pedestrians) = self.draw_world(seed);
+        self.world = world;
+        let w = &mut self.worlds[world];
+        let layout = w.scenario.spawn(&mut self.rng, pedestrians, &mut w.crowd);
         self.robot.place(layout.start, layout.heading);
         self.goal = layout.goal;
         self.distance = (self.goal - self.robot.position).norm();
-        self.summary = EpisodeSummary::start(self.min_gap(), self.crowd.len() as u32);
+        self.summary =
+            EpisodeSummary::start(self.min_gap(), self.crowd().len() as u32, self.distance);
         self.scan_into_newest_frame();
         let newest = self.observation.scans[FRAMES - 1];
         let id = self.observation.scan_ids[FRAMES - 1];
@@ -170,25 +247,28 @@ impl Env {
             self.summary.outcome.is_none(),
             "step after the episode ended"
         );
-        let dt = self.episode.step_time / f64::from(self.substeps);
+        let (substeps, goal_tolerance, max_steps) = {
+            let w = &self.worlds[self.world];
+            (w.substeps, w.goal_tolerance, w.max_steps)
+        };
+        let dt = self.step_time / f64::from(substeps);
         let before = self.robot.position;
         let mut outcome = None;
-        for _ in 0..self.substeps {
+        for _ in 0..substeps {
             self.robot.step(command, dt);
-            let body = self.robot_visible.then(|| Body {
+            let w = &mut self.worlds[self.world];
+            let body = w.robot_visible.then(|| Body {
                 position: self.robot.position,
                 velocity: self.robot.world_velocity(),
                 radius: self.robot.radius(),
             });
-            self.crowd.step(dt, body, self.scenario.map());
+            w.crowd.step(dt, body, w.scenario.map());
             self.retarget_pedestrians();
             outcome = self.collision();
             // The waypoint counts as reached when the robot passes within the tolerance at any
             // sub-step, not only where the control step happens to end (at 1.2 m/s a 0.25 s
             // step covers the whole 0.3 m tolerance).
-            if outcome.is_none()
-                && (self.goal - self.robot.position).norm() <= self.episode.goal_tolerance
-            {
+            if outcome.is_none() && (self.goal - self.robot.position).norm() <= goal_tolerance {
                 outcome = Some(Outcome::Success);
             }
             if outcome.is_some() {
@@ -197,7 +277,7 @@ impl Env {
         }
         self.summary.steps += 1;
         let distance = (self.goal - self.robot.position).norm();
-        if outcome.is_none() && self.summary.steps >= self.max_steps {
+        if outcome.is_none() && self.summary.steps >= max_steps {
             outcome = Some(Outcome::Timeout);
         }
         let min_gap = self.min_gap();
@@ -209,7 +289,7 @@ impl Env {
                 outcome,
             },
         );
-        self.distance = distance;
+        let previous = std::mem::replace(&mut self.distance, distance);
 
         let s = &mut self.summary;
         s.total_reward += r;
@@ -222,6 +302,27 @@ impl Env {
             s.danger_steps += 1;
             s.danger_gap_sum += min_gap;
         }
+        if min_gap < INTRUSION_DISTANCE {
+            s.intrusion_steps += 1;
+        }
+        let crowd = &self.worlds[self.world].crowd;
+        s.conduct.step(
+            self.step_time,
+            RobotStep {
+                position: self.robot.position,
+                velocity: self.robot.world_velocity(),
+                distance: [previous, distance],
+            },
+            self.goal,
+            self.robot.radius(),
+            crowd
+                .position
+                .iter()
+                .zip(&crowd.velocity)
+                .map(|(&position, &velocity)| Person { position, velocity }),
+            crowd.radius(),
+            DISCOMFORT_DISTANCE,
+        );
         s.outcome = outcome;
 
         self.observation.scans.copy_within(1.., 0);
@@ -233,7 +334,7 @@ impl Env {
 
     /// Seconds per control step.
     pub fn step_time(&self) -> f64 {
-        self.episode.step_time
+        self.step_time
     }
 
     /// The current observation.
@@ -253,7 +354,7 @@ impl Env {
 
     /// The pedestrians.
     pub fn crowd(&self) -> &Crowd {
-        &self.crowd
+        &self.worlds[self.world].crowd
     }
 
     /// The waypoint.
@@ -263,7 +364,7 @@ impl Env {
 
     /// The scenario.
     pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+        &self.worlds[self.world].scenario
     }
 
     /// The laser.
@@ -276,11 +377,19 @@ impl Env {
         &self.scan[..self.laser.beams()]
     }
 
-    /// Pedestrians that reached their goal walk on to their next one.
+    /// Pedestrians that reached their goal walk on to their next one, or are replaced by new
+    /// ones where the scenario says so.
     fn retarget_pedestrians(&mut self) {
-        for i in 0..self.crowd.len() {
-            if (self.crowd.goal[i] - self.crowd.position[i]).norm() < self.goal_tolerance_ped {
-                self.crowd.goal[i] = self.scenario.next_goal(self.crowd.goal[i], &mut self.rng);
+        let w = &mut self.worlds[self.world];
+        for i in 0..w.crowd.len() {
+            if (w.crowd.goal[i] - w.crowd.position[i]).norm() < w.goal_tolerance_ped {
+                if w.scenario.replaces_arrivals() {
+                    let (robot, goal) = (self.robot.position, self.goal);
+                    w.scenario
+                        .replace(&mut self.rng, &mut w.crowd, i, robot, goal);
+                } else {
+                    w.crowd.goal[i] = w.scenario.next_goal(w.crowd.goal[i], &mut self.rng);
+                }
             }
         }
     }
@@ -289,14 +398,15 @@ impl Env {
     fn collision(&mut self) -> Option<Outcome> {
         let p = self.robot.position;
         let r = self.robot.radius();
-        let map = self.scenario.map();
+        let w = &self.worlds[self.world];
+        let map = w.scenario.map();
         map.near(p, r, &mut self.near);
         if map.nearest(p, &self.near).is_some_and(|(d, _)| d < r) {
             return Some(Outcome::WallCollision);
         }
-        let contact = r + self.crowd.radius();
+        let contact = r + w.crowd.radius();
         let velocity = self.robot.world_velocity();
-        let crowd = &self.crowd;
+        let crowd = &w.crowd;
         crowd
             .position
             .iter()
@@ -310,8 +420,9 @@ impl Env {
 
     /// Edge-to-edge gap between the robot and the nearest person.
     fn min_gap(&self) -> f64 {
-        let contact = self.robot.radius() + self.crowd.radius();
-        self.crowd
+        let crowd = self.crowd();
+        let contact = self.robot.radius() + crowd.radius();
+        crowd
             .position
             .iter()
             .map(|q| (q - self.robot.position).norm() - contact)
@@ -320,9 +431,10 @@ impl Env {
 
     fn scan_into_newest_frame(&mut self) {
         self.discs.clear();
-        let radius = self.crowd.radius();
+        let w = &self.worlds[self.world];
+        let radius = w.crowd.radius();
         self.discs.extend(
-            self.crowd
+            w.crowd
                 .position
                 .iter()
                 .map(|&center| Disc { center, radius }),
@@ -331,7 +443,7 @@ impl Env {
             self.robot.position,
             self.robot.heading,
             &self.discs,
-            self.scenario.map(),
+            w.scenario.map(),
             &mut self.rng,
             &mut self.scan,
         );
@@ -569,6 +681,68 @@ mod tests {
             blame(Vec2::new(0.0, 1.2), Vec2::new(-0.3, 0.0), ahead),
             Outcome::StruckFromBehind
         );
+    }
+
+    #[test]
+    fn crowdnav_plus_has_20_humans_a_robot_of_one_metre_per_second_and_195_steps() {
+        use throng_shared::config::Protocol;
+        let config = Protocol::CrowdNavPlus.apply(&Config::default());
+        config.validate().unwrap();
+        assert_eq!(config.robot.max_speed, 1.0);
+        assert_eq!(
+            Protocol::CrowdNav.apply(&Config::default()).robot.max_speed,
+            1.0
+        );
+        let mut env = Env::new(&config);
+        env.reset(1);
+        assert_eq!(env.crowd().len(), 20);
+        assert!(env.scenario().map().segments().is_empty());
+        // A robot that stays home in an empty arena times out at step 195 (48.75 s).
+        let mut empty = config.clone();
+        empty.scenario.pedestrians = 0;
+        let trace = run(&mut Env::new(&empty), 1, Command::default(), 1000);
+        assert_eq!(trace.len(), 195);
+        assert_eq!(trace.last().unwrap().1.outcome, Some(Outcome::Timeout));
+    }
+
+    #[test]
+    fn a_mixture_draws_each_episodes_world_and_crowd_from_its_seed() {
+        let config = Config::from_toml(
+            "[scenario]\npedestrians = 12\n[mix]\nworlds = [\n{ protocol = \"crowdnav-plus\", pedestrians = [20, 20], weight = 1.0 },\n{ protocol = \"hallway\", pedestrians = [3, 6], weight = 1.0 },\n]\n",
+            "t",
+        )
+        .unwrap();
+        let mut env = Env::new(&config);
+        let (mut arena, mut hallway) = (0, 0);
+        for seed in 0..60 {
+            env.reset(seed);
+            let walls = !env.scenario().map().segments().is_empty();
+            let n = env.crowd().len();
+            if walls {
+                hallway += 1;
+                assert!((3..=6).contains(&n), "{n}");
+            } else {
+                arena += 1;
+                // 20 drawn, capped at the 12 of the set crowd.
+                assert_eq!(n, 12);
+            }
+            let first = *env.observation();
+            assert_eq!(*env.reset(seed), first);
+        }
+        assert!(arena > 15 && hallway > 15, "{arena} {hallway}");
+        // The curriculum's empty stage empties every world.
+        env.set_pedestrians(0);
+        for seed in 0..10 {
+            env.reset(seed);
+            assert_eq!(env.crowd().len(), 0);
+        }
+        let bad = Config::from_toml(
+            "[mix]\nworlds = [{ protocol = \"crowdnav\", pedestrians = [5, 2], weight = 1.0 }]\n",
+            "t.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(bad.contains("t.toml: `mix.worlds[0].pedestrians`"), "{bad}");
     }
 
     #[test]

@@ -144,7 +144,8 @@ impl Orca {
         let relative_position = other.position - me.position;
         let relative_velocity = me.velocity - other.velocity;
         let dist2 = relative_position.norm_squared();
-        let combined = me.radius + other.radius;
+        // Both discs grow by the safety space, as CrowdNav's RVO2 agents do.
+        let combined = me.radius + other.radius + 2.0 * self.params.safety_space;
         let combined2 = combined * combined;
         let inv_horizon = 1.0 / self.params.time_horizon;
 

@@ -5,6 +5,10 @@
 //!   turn to walk back; the robot starts near the left end with its waypoint further along.
 //! - `circle_crossing`: CrowdNav's test, people on a circle each crossing to the opposite point
 //!   (and back); the robot crosses from (0, −R) to (0, R). No walls unless drawn.
+//! - `arena`: CrowdNav++'s open arena (`crowd_sim_var_num.py`): the robot between two random
+//!   points of a square at least `min_start_goal` apart; people start on a wider circle around
+//!   it (shifted by a one-sided noise) and cross to the opposite point, and one who arrives is
+//!   replaced by a new one (`Scenario::replaces_arrivals`). No walls.
 //! - `custom`: the geometry of `scenario.segments` / `scenario.polygons`, the robot's start and
 //!   waypoint from the config, people walking between the configured waypoints.
 
@@ -117,6 +121,12 @@ impl Scenario {
                 include(Vec2::new(-r, -r));
                 include(Vec2::new(r, r));
             }
+            ScenarioKind::Arena => {
+                let a = &self.config.arena;
+                let r = a.circle_radius + a.spawn_noise;
+                include(Vec2::new(-r, -r));
+                include(Vec2::new(r, r));
+            }
             ScenarioKind::Custom => {
                 let c = &self.config.custom;
                 for p in c.waypoints.iter().chain([&c.robot_start, &c.robot_goal]) {
@@ -137,14 +147,39 @@ impl Scenario {
         crowd.clear();
         let layout = self.robot_layout(rng);
         for _ in 0..pedestrians {
-            let (position, goal) = self.place_pedestrian(rng, crowd, &layout);
-            let p = &self.pedestrian;
-            let speed = self.fixed_speed.unwrap_or_else(|| {
-                (p.speed_mean + p.speed_std * rng.normal()).clamp(p.speed_min, p.speed_max)
-            });
+            let (position, goal) = self.place_pedestrian(rng, crowd, layout.start, layout.goal);
+            let speed = self.desired_speed(rng);
             crowd.push(position, goal, speed);
         }
         layout
+    }
+
+    /// Whether a pedestrian who reaches its goal is replaced by a new one (CrowdNav++'s arena)
+    /// rather than walking on to a next goal.
+    pub fn replaces_arrivals(&self) -> bool {
+        self.config.name == ScenarioKind::Arena
+    }
+
+    /// Replaces pedestrian `index` of `crowd` by a new one, placed as at the episode's start
+    /// around the robot at `robot` heading for `robot_goal`.
+    pub fn replace(
+        &self,
+        rng: &mut Rng,
+        crowd: &mut Crowd,
+        index: usize,
+        robot: Vec2,
+        robot_goal: Vec2,
+    ) {
+        let (position, goal) = self.place_pedestrian(rng, crowd, robot, robot_goal);
+        let speed = self.desired_speed(rng);
+        crowd.replace(index, position, goal, speed);
+    }
+
+    fn desired_speed(&self, rng: &mut Rng) -> f64 {
+        let p = &self.pedestrian;
+        self.fixed_speed.unwrap_or_else(|| {
+            (p.speed_mean + p.speed_std * rng.normal()).clamp(p.speed_min, p.speed_max)
+        })
     }
 
     fn robot_layout(&self, rng: &mut Rng) -> Layout {
@@ -162,6 +197,17 @@ impl Scenario {
             ScenarioKind::CircleCrossing | ScenarioKind::SquareCrossing => {
                 let r = self.config.circle_crossing.radius;
                 (Vec2::new(0.0, -r), Vec2::new(0.0, r))
+            }
+            ScenarioKind::Arena => {
+                let a = &self.config.arena;
+                let h = a.half_size;
+                loop {
+                    let start = Vec2::new(rng.range(-h, h), rng.range(-h, h));
+                    let goal = Vec2::new(rng.range(-h, h), rng.range(-h, h));
+                    if (goal - start).norm() >= a.min_start_goal {
+                        break (start, goal);
+                    }
+                }
             }
             ScenarioKind::Custom => {
                 let c = &self.config.custom;
@@ -185,20 +231,39 @@ impl Scenario {
         }
     }
 
-    /// A free spot for one more pedestrian, and its first goal.
-    fn place_pedestrian(&self, rng: &mut Rng, crowd: &Crowd, layout: &Layout) -> (Vec2, Vec2) {
+    /// A free spot for one more pedestrian, and its first goal, with the robot at `robot` and
+    /// its waypoint at `robot_goal`. In the arena, CrowdNav++'s rule: the spot keeps
+    /// `spawn_clearance` (edge to edge) from every body and every goal.
+    fn place_pedestrian(
+        &self,
+        rng: &mut Rng,
+        crowd: &Crowd,
+        robot: Vec2,
+        robot_goal: Vec2,
+    ) -> (Vec2, Vec2) {
         let r = self.pedestrian.radius;
-        let keep_from_robot = r + self.robot_radius + 1.0;
+        let (keep_from_robot, keep_from_robot_goal, keep_apart, keep_from_goals) =
+            if self.config.name == ScenarioKind::Arena {
+                let gap = self.config.arena.spawn_clearance;
+                let from_robot = r + self.robot_radius + gap;
+                (from_robot, from_robot, 2.0 * r + gap, 2.0 * r + gap)
+            } else {
+                let from_robot_goal = r + self.robot_radius + SPAWN_GAP;
+                (
+                    r + self.robot_radius + 1.0,
+                    from_robot_goal,
+                    2.0 * r + SPAWN_GAP,
+                    0.0,
+                )
+            };
         let mut candidate = (Vec2::zeros(), Vec2::zeros());
         for _ in 0..PLACEMENT_ATTEMPTS {
             candidate = self.candidate(rng);
             let p = candidate.0;
-            let free = crowd
-                .position
-                .iter()
-                .all(|q| (p - q).norm() >= 2.0 * r + SPAWN_GAP)
-                && (p - layout.start).norm() >= keep_from_robot
-                && (p - layout.goal).norm() >= r + self.robot_radius + SPAWN_GAP
+            let free = crowd.position.iter().all(|q| (p - q).norm() >= keep_apart)
+                && crowd.goal.iter().all(|g| (p - g).norm() >= keep_from_goals)
+                && (p - robot).norm() >= keep_from_robot
+                && (p - robot_goal).norm() >= keep_from_robot_goal
                 && self.is_free(p, r + SPAWN_GAP);
             if free {
                 return candidate;
@@ -233,6 +298,14 @@ impl Scenario {
                 let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
                 let p = self.square_point(side, rng);
                 (p, self.square_point(-side, rng))
+            }
+            ScenarioKind::Arena => {
+                let a = &self.config.arena;
+                let angle = rng.range(0.0, std::f64::consts::TAU);
+                let n = a.spawn_noise;
+                let p = Vec2::new(angle.cos(), angle.sin()) * a.circle_radius
+                    + Vec2::new(rng.range(0.0, n), rng.range(0.0, n));
+                (p, -p)
             }
             ScenarioKind::Custom => {
                 let w = &self.config.custom.waypoints;
@@ -278,6 +351,8 @@ impl Scenario {
                 -goal + Vec2::new(rng.range(-j, j), rng.range(-j, j))
             }
             ScenarioKind::SquareCrossing => self.square_point(-goal.x.signum(), rng),
+            // Arrivals are replaced (`replace`); a goal of its own would be the opposite point.
+            ScenarioKind::Arena => -goal,
             ScenarioKind::Custom => {
                 let w = &self.config.custom.waypoints;
                 let current = w
@@ -350,6 +425,78 @@ mod tests {
         assert_eq!(scenario.map().segments().len(), 8);
         assert!(!scenario.is_free(Vec2::new(10.0, 0.0), 0.01));
         assert!(scenario.is_free(Vec2::new(12.0, 0.0), 0.3));
+    }
+
+    fn arena() -> Config {
+        Config::from_toml(
+            "[scenario]\nname = \"arena\"\npedestrians = 20\nrobot_visible = false\n[crowd]\nmodel = \"orca\"\n",
+            "t",
+        )
+        .unwrap()
+    }
+
+    /// Whether `p` is a point of the arena's circle moved by [0, noise) in x and in y (to
+    /// within the 0.1° grid searched).
+    fn on_the_circle(p: Vec2, a: &throng_shared::config::ArenaConfig) -> bool {
+        (0..3600).any(|k| {
+            let t = f64::from(k) * std::f64::consts::TAU / 3600.0;
+            let d = p - Vec2::new(t.cos(), t.sin()) * a.circle_radius;
+            (0.0..a.spawn_noise + 0.02).contains(&d.x) && (0.0..a.spawn_noise + 0.02).contains(&d.y)
+        })
+    }
+
+    #[test]
+    fn the_arena_lays_out_crowdnav_plus_episodes() {
+        let config = arena();
+        let a = &config.scenario.arena;
+        let scenario = Scenario::new(&config);
+        assert!(scenario.map().segments().is_empty());
+        let mut crowd = Crowd::new(&config.pedestrians, &config.crowd);
+        let r = config.pedestrians.radius;
+        for seed in 0..50 {
+            let layout = scenario.spawn(&mut Rng::new(seed), 20, &mut crowd);
+            for p in [layout.start, layout.goal] {
+                assert!(p.x.abs() <= a.half_size && p.y.abs() <= a.half_size, "{p}");
+            }
+            assert!((layout.goal - layout.start).norm() >= a.min_start_goal);
+            assert_eq!(crowd.len(), 20);
+            for (i, (p, g)) in crowd.position.iter().zip(&crowd.goal).enumerate() {
+                // On the circle, moved by [0, noise) in x and y; the goal is the opposite point.
+                assert!((p + g).norm() < 1e-12);
+                assert!(
+                    on_the_circle(*p, a),
+                    "{p} is not on the circle plus a one-sided noise"
+                );
+                let keep = 2.0 * r + a.spawn_clearance;
+                for (q, h) in crowd.position[..i].iter().zip(&crowd.goal[..i]) {
+                    assert!((p - q).norm() >= keep && (p - h).norm() >= keep);
+                }
+                let keep_robot = r + config.robot.radius + a.spawn_clearance;
+                assert!((p - layout.start).norm() >= keep_robot);
+                assert!((p - layout.goal).norm() >= keep_robot);
+            }
+        }
+    }
+
+    #[test]
+    fn an_arrival_in_the_arena_is_replaced_by_a_new_circle_crossing_person() {
+        let config = arena();
+        let scenario = Scenario::new(&config);
+        assert!(scenario.replaces_arrivals());
+        assert!(!Scenario::new(&Config::default()).replaces_arrivals());
+        let mut crowd = Crowd::new(&config.pedestrians, &config.crowd);
+        let mut rng = Rng::new(4);
+        let layout = scenario.spawn(&mut rng, 20, &mut crowd);
+        let arrived = crowd.goal[3];
+        crowd.position[3] = arrived;
+        crowd.velocity[3] = Vec2::new(1.0, 0.0);
+        scenario.replace(&mut rng, &mut crowd, 3, layout.start, layout.goal);
+        let (p, g) = (crowd.position[3], crowd.goal[3]);
+        assert!((p - arrived).norm() > 1.0, "{p} stayed at its goal");
+        assert!((p + g).norm() < 1e-12);
+        assert!(on_the_circle(p, &config.scenario.arena), "{p}");
+        assert_eq!(crowd.velocity[3], Vec2::zeros());
+        assert_eq!(crowd.len(), 20);
     }
 
     #[test]

@@ -89,6 +89,7 @@ pub struct OrcaConfig {
     pub max_neighbors: u32,
     pub time_horizon: f64,
     pub time_horizon_walls: f64,
+    pub safety_space: f64,
 }
 
 impl CrowdConfig {
@@ -100,6 +101,7 @@ impl CrowdConfig {
             c.non_negative("neighbor_distance", o.neighbor_distance);
             c.positive("time_horizon", o.time_horizon);
             c.positive("time_horizon_walls", o.time_horizon_walls);
+            c.non_negative("safety_space", o.safety_space);
         });
     }
 }

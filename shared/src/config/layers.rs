@@ -17,8 +17,13 @@ pub(super) fn sets_key(layer: &toml::Table, key: &str) -> bool {
     let mut table = layer;
     let mut parts = key.split('.').peekable();
     while let Some(part) = parts.next() {
-        match table.get(part) {
+        // `worlds[3].pedestrians`: the layer that sets the array sets everything in it.
+        let (name, indexed) = part
+            .split_once('[')
+            .map_or((part, false), |(n, _)| (n, true));
+        match table.get(name) {
             None => return false,
+            Some(toml::Value::Array(_)) if indexed => return true,
             Some(toml::Value::Table(inner)) if parts.peek().is_some() => table = inner,
             Some(_) => return parts.peek().is_none(),
         }

@@ -23,6 +23,7 @@ mod checker;
 mod crowd;
 mod layers;
 mod learning;
+mod protocol;
 mod replay;
 mod robot;
 mod run;
@@ -36,6 +37,7 @@ pub use learning::{
     ActionNoise, Algorithm, DdpgConfig, DqnConfig, EpsilonSchedule, ExplorationConfig,
     NetworkConfig, Td3Config,
 };
+pub use protocol::{MixConfig, MixWorld, Protocol};
 pub use replay::{CorruptSnapshot, ReplayConfig, TableKind};
 pub use robot::{ActionGridConfig, BaselineConfig, LaserConfig, RewardConfig, RobotConfig};
 pub use run::{
@@ -43,8 +45,8 @@ pub use run::{
     RunConfig, ServicesConfig,
 };
 pub use scenario::{
-    CircleCrossingConfig, CustomConfig, EpisodeConfig, HallwayConfig, ScenarioConfig, ScenarioKind,
-    SquareCrossingConfig,
+    ArenaConfig, CircleCrossingConfig, CustomConfig, EpisodeConfig, HallwayConfig, ScenarioConfig,
+    ScenarioKind, SquareCrossingConfig,
 };
 
 use layers::{check_keys, merge, parse_override, parse_table, sets_key};
@@ -147,6 +149,7 @@ pub struct Config {
     pub lockstep: LockstepConfig,
     pub episode: EpisodeConfig,
     pub scenario: ScenarioConfig,
+    pub mix: MixConfig,
     pub pedestrians: PedestrianConfig,
     pub crowd: CrowdConfig,
     pub robot: RobotConfig,
@@ -305,6 +308,7 @@ impl Config {
             self.scenario
                 .check(c, self.robot.radius, self.pedestrians.radius)
         });
+        c.section("mix", |c| self.mix.check(c, self));
         c.section("pedestrians", |c| self.pedestrians.check(c));
         c.section("crowd", |c| self.crowd.check(c));
         c.section("robot", |c| self.robot.check(c));

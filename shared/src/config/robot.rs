@@ -165,12 +165,14 @@ pub struct BaselineConfig {
     pub person_range: f64,
     pub wall_strength: f64,
     pub wall_range: f64,
+    pub sensor_range: f64,
 }
 
 impl BaselineConfig {
     /// Checks `[baseline]`.
     pub fn check(&self, c: &mut Checker) {
         c.positive("tau", self.tau);
+        c.non_negative("sensor_range", self.sensor_range);
         c.non_negative("person_strength", self.person_strength);
         c.positive("person_range", self.person_range);
         c.non_negative("wall_strength", self.wall_strength);

@@ -38,6 +38,9 @@ pub enum ScenarioKind {
     CircleCrossing,
     /// CrowdNav's square crossing.
     SquareCrossing,
+    /// CrowdNav++'s open arena: the robot between random points of a square, people crossing
+    /// a wider circle around it and replaced by new ones when they arrive.
+    Arena,
     /// User-drawn geometry and routes.
     Custom,
 }
@@ -54,6 +57,7 @@ pub struct ScenarioConfig {
     pub hallway: HallwayConfig,
     pub circle_crossing: CircleCrossingConfig,
     pub square_crossing: SquareCrossingConfig,
+    pub arena: ArenaConfig,
     pub custom: CustomConfig,
 }
 
@@ -83,6 +87,23 @@ pub struct CircleCrossingConfig {
 #[allow(missing_docs)]
 pub struct SquareCrossingConfig {
     pub width: f64,
+}
+
+/// `[scenario.arena]`: CrowdNav++'s open arena (`crowd_sim_var_num.py`, holonomic robot).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArenaConfig {
+    /// Half the side of the square the robot's start and waypoint are drawn from (m).
+    pub half_size: f64,
+    /// Least distance between the robot's start and its waypoint (m).
+    pub min_start_goal: f64,
+    /// Radius of the circle people start on (m); each walks to the opposite point.
+    pub circle_radius: f64,
+    /// Each start is moved by uniform [0, spawn_noise) m in x and in y (CrowdNav++'s noise is
+    /// one-sided).
+    pub spawn_noise: f64,
+    /// Least edge-to-edge gap between a new person and every other body and goal at spawn (m).
+    pub spawn_clearance: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -125,6 +146,22 @@ impl ScenarioConfig {
         });
         c.section("square_crossing", |c| {
             c.positive("width", self.square_crossing.width);
+        });
+        c.section("arena", |c| {
+            let a = &self.arena;
+            c.positive("half_size", a.half_size);
+            c.non_negative("spawn_noise", a.spawn_noise);
+            c.non_negative("spawn_clearance", a.spawn_clearance);
+            c.require(
+                "min_start_goal",
+                a.min_start_goal >= 0.0 && a.min_start_goal < 2.0 * a.half_size,
+                "must be at least 0 and under the square's side (2 x half_size)",
+            );
+            c.require(
+                "circle_radius",
+                a.circle_radius > robot_radius + person_radius,
+                "must leave room between the people's circle and its centre",
+            );
         });
         if self.name == ScenarioKind::CircleCrossing {
             let r = self.circle_crossing.radius;

@@ -170,10 +170,35 @@ pub struct EvalSummary {
     /// CrowdNav's "average min separate distance in danger": the mean smallest gap over
     /// those steps.
     pub mean_gap_in_danger: Option<f64>,
+    /// CrowdNav++'s "average intrusion ratio": the mean over episodes of the share of an
+    /// episode's steps with a person's edge within 0.25 m.
+    pub intrusion_ratio: f64,
     /// Mean over episodes (with people) of the smallest edge gap to a person.
     pub mean_min_gap: Option<f64>,
     /// Mean path length over successes.
     pub mean_path_length: Option<f64>,
+    /// The field's measures (defined in docs/METRICS.md and `actor/src/sim/conduct.rs`), each
+    /// a mean over episodes: success weighted by path length.
+    pub spl: f64,
+    /// Angle between the robot's velocity and the direction to its waypoint (rad).
+    pub path_irregularity: f64,
+    /// The robot's acceleration |a| (m/s²): each episode's mean, and each episode's largest.
+    pub mean_acceleration: f64,
+    /// … each episode's largest, averaged.
+    pub max_acceleration: f64,
+    /// The robot's jerk |j| (m/s³): each episode's mean.
+    pub mean_jerk: f64,
+    /// … each episode's largest, averaged.
+    pub max_jerk: f64,
+    /// The least time to collision of each episode (constant velocities), averaged over the
+    /// episodes that had one (s).
+    pub min_time_to_collision: Option<f64>,
+    /// Share of all steps with a person inside 0.5 m that the robot approached …
+    pub intrusions_robot_approached: f64,
+    /// … and that the person approached.
+    pub intrusions_person_approached: f64,
+    /// Seconds per episode in which the robot closed less than 0.1 m/s toward its waypoint.
+    pub time_stalled: f64,
 }
 
 impl EvalSummary {
@@ -210,8 +235,38 @@ impl EvalSummary {
             ("discomfort frequency", pct(self.discomfort_frequency)),
             ("  within 0.2 m (CrowdNav)", pct(self.danger_frequency)),
             ("  mean gap there", opt(self.mean_gap_in_danger, "m")),
+            ("  within 0.25 m (CrowdNav++)", pct(self.intrusion_ratio)),
             ("mean minimum gap", opt(self.mean_min_gap, "m")),
             ("mean path length", opt(self.mean_path_length, "m")),
+            ("SPL", format!("{:.3}", self.spl)),
+            (
+                "path irregularity",
+                format!("{:.3} rad", self.path_irregularity),
+            ),
+            (
+                "acceleration mean / max",
+                format!(
+                    "{:.2} / {:.2} m/s²",
+                    self.mean_acceleration, self.max_acceleration
+                ),
+            ),
+            (
+                "jerk mean / max",
+                format!("{:.1} / {:.1} m/s³", self.mean_jerk, self.max_jerk),
+            ),
+            (
+                "min time to collision",
+                opt(self.min_time_to_collision, "s"),
+            ),
+            (
+                "intrusions: robot / person",
+                format!(
+                    "{} / {}",
+                    pct(self.intrusions_robot_approached),
+                    pct(self.intrusions_person_approached)
+                ),
+            ),
+            ("time stalled", format!("{:.2} s", self.time_stalled)),
         ];
         let mut out = format!(
             "policy {} | scenario {} | {} pedestrians ({}, robot {}) | {} episodes | seed {}\n",
@@ -228,7 +283,7 @@ impl EvalSummary {
             self.seed
         );
         for (name, value) in rows {
-            out.push_str(&format!("  {name:<26} {value:>22}\n"));
+            out.push_str(&format!("  {name:<28} {value:>22}\n"));
         }
         out.push_str("  [95 % confidence intervals: Wilson for rates, bootstrap for means]\n");
         out
