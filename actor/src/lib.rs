@@ -5,6 +5,8 @@
 //! - [`process`]: the processes of a run: the actor (its loop, n-step returns, exploration,
 //!   transition sender) and the greedy evaluator.
 //! - [`evaluation`] and [`policy`]: a policy on seeded episodes, summarised; the policies.
+//! - [`record`] and [`card`]: an evaluation's record; a shipped model's card and the table of
+//!   models/README.md made from the cards and records.
 //! - [`tools`]: what `actor render`, `bench-sim`, `tune-sfm` and `--protocol` do.
 //!
 //! The simulator: a [`Scenario`] (static geometry in a parry2d BVH, where the robot starts and
@@ -16,6 +18,7 @@
 //! transitions and pulls weights.
 #![deny(missing_docs)]
 
+pub mod card;
 pub mod evaluation;
 pub mod policy;
 pub mod process;

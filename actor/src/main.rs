@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use throng_actor::card;
 use throng_actor::evaluation::{evaluate, failures, summarize};
 use throng_actor::policy::{OrcaRobot, Policy, SocialForceRobot, load_learned};
 use throng_actor::process::actor::check_identity;
@@ -171,6 +172,16 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         frame_steps: usize,
     },
+    /// Print models/README.md's table of shipped models, made from each model's card
+    /// (model.toml), policy file and evaluation records; --write puts it into the README.
+    Models {
+        /// The folder of shipped models.
+        #[arg(long, default_value = "models")]
+        dir: PathBuf,
+        /// Replace the generated part of DIR/README.md instead of printing it.
+        #[arg(long)]
+        write: bool,
+    },
     /// Measure env steps/s and laser scans/s on one core.
     BenchSim {
         #[command(flatten)]
@@ -331,6 +342,19 @@ fn run(cli: Cli) -> Result<()> {
                         );
                     }
                 }
+            }
+        }
+        Command::Models { dir, write } => {
+            let section = card::readme_section(&card::read_models(&dir)?);
+            if write {
+                let readme = dir.join("README.md");
+                let text = std::fs::read_to_string(&readme)
+                    .with_context(|| format!("reading {}", readme.display()))?;
+                std::fs::write(&readme, card::with_section(&text, &section))
+                    .with_context(|| format!("writing {}", readme.display()))?;
+                println!("wrote {}", readme.display());
+            } else {
+                print!("{section}");
             }
         }
         Command::Render {

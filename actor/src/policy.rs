@@ -435,14 +435,18 @@ mod tests {
         env.reset(0);
         let mut sfm = SocialForceRobot::new(&config);
         let mut min_wall = f64::INFINITY;
-        for _ in 0..200 {
+        let mut outcome = None;
+        for _ in 0..400 {
             let c = sfm.act(&env);
-            if env.step(c).outcome.is_some() {
-                break;
-            }
+            outcome = env.step(c).outcome;
+            // The terminal step counts too: that is where a wall collision would show.
             let y = env.robot().position.y.abs();
             min_wall = min_wall.min(config.scenario.hallway.width / 2.0 - y);
+            if outcome.is_some() {
+                break;
+            }
         }
+        assert_eq!(outcome, Some(Outcome::Success));
         assert!(min_wall > config.robot.radius, "{min_wall}");
     }
 }

@@ -27,6 +27,9 @@ use throng_shared::config::Config;
 use throng_shared::run::EvalSummary;
 use throng_shared::wire::Outcome;
 
+/// How a record begins: the command that made it follows.
+const COMMAND_PREFIX: &str = "# throng evaluation record; re-run: ";
+
 /// One episode's line of a record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeLine {
@@ -45,6 +48,8 @@ pub struct EpisodeLine {
 /// A parsed record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Record {
+    /// The command that made it (and makes it again).
+    pub command: String,
     /// The policy as it was named on the command line.
     pub policy: String,
     /// XXH3-64 of the policy file (`-` for a built-in baseline).
@@ -53,6 +58,8 @@ pub struct Record {
     pub protocol: String,
     /// The evaluation seed.
     pub seed: u64,
+    /// The summary `actor eval` printed.
+    pub summary: EvalSummary,
     /// The episodes, in index order.
     pub episodes: Vec<EpisodeLine>,
     /// The resolved configuration the episodes ran in, as TOML.
@@ -102,11 +109,7 @@ pub fn render(
 ) -> String {
     let mut out = String::new();
     // Writing to a String cannot fail.
-    let _ = writeln!(
-        out,
-        "# throng evaluation record; re-run: {}",
-        header.command
-    );
+    let _ = writeln!(out, "{COMMAND_PREFIX}{}", header.command);
     let _ = writeln!(out, "policy: {}", header.policy);
     let _ = writeln!(
         out,
@@ -192,17 +195,17 @@ impl Record {
             line: line + 1,
             message: message.to_string(),
         };
-        let mut record = Record {
-            policy: String::new(),
-            policy_xxh3: String::new(),
-            protocol: String::new(),
-            seed: 0,
-            episodes: Vec::new(),
-            config: String::new(),
-        };
-        let mut seed = None;
+        let (mut policy, mut policy_xxh3, mut protocol) =
+            (String::new(), String::new(), String::new());
+        let (mut seed, mut summary) = (None, None);
+        let mut episodes = Vec::new();
+        let mut command = String::new();
         let mut lines = text.lines().enumerate();
         for (n, line) in lines.by_ref() {
+            if let Some(rest) = line.strip_prefix(COMMAND_PREFIX) {
+                command = rest.to_string();
+                continue;
+            }
             if line.starts_with('#') || line.is_empty() {
                 continue;
             }
@@ -214,9 +217,9 @@ impl Record {
                 .or_else(|| line.split_once(' '))
                 .ok_or_else(|| bad(n, "expected `key: value` or an episode line"))?;
             match key {
-                "policy" => record.policy = value.to_string(),
-                "policy_xxh3" => record.policy_xxh3 = value.to_string(),
-                "protocol" => record.protocol = value.to_string(),
+                "policy" => policy = value.to_string(),
+                "policy_xxh3" => policy_xxh3 = value.to_string(),
+                "protocol" => protocol = value.to_string(),
                 "seed" => {
                     seed = Some(
                         value
@@ -224,8 +227,13 @@ impl Record {
                             .map_err(|_| bad(n, "seed: expected an integer"))?,
                     )
                 }
-                "episodes" | "summary" => {}
-                "episode" => record.episodes.push(parse_episode(value).ok_or_else(|| {
+                "summary" => {
+                    summary = Some(serde_json::from_str(value).map_err(|e| {
+                        bad(n, &format!("summary: expected actor eval's JSON ({e})"))
+                    })?)
+                }
+                "episodes" => {}
+                "episode" => episodes.push(parse_episode(value).ok_or_else(|| {
                     bad(
                         n,
                         "expected `episode INDEX OUTCOME FAULT TIME MIN_GAP STEPS`",
@@ -234,14 +242,21 @@ impl Record {
                 _ => return Err(bad(n, &format!("unknown key `{key}`"))),
             }
         }
-        record.seed = seed.ok_or_else(|| bad(0, "no `seed:` line"))?;
+        let mut config = String::new();
         for (_, line) in lines {
-            record
-                .config
-                .push_str(line.strip_prefix("  ").unwrap_or(line));
-            record.config.push('\n');
+            config.push_str(line.strip_prefix("  ").unwrap_or(line));
+            config.push('\n');
         }
-        Ok(record)
+        Ok(Record {
+            command,
+            policy,
+            policy_xxh3,
+            protocol,
+            seed: seed.ok_or_else(|| bad(0, "no `seed:` line"))?,
+            summary: summary.ok_or_else(|| bad(0, "no `summary:` line"))?,
+            episodes,
+            config,
+        })
     }
 
     /// The configuration the episodes ran in.
@@ -292,8 +307,10 @@ mod tests {
         };
         let text = render(&header, &summary, &results);
         let record = Record::parse(&text, "r").unwrap();
+        assert_eq!(record.command, "actor eval --policy sfm");
         assert_eq!(record.policy, "sfm");
         assert_eq!(record.seed, 3);
+        assert_eq!(record.summary, summary);
         let lines: Vec<EpisodeLine> = results
             .iter()
             .enumerate()

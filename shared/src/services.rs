@@ -696,16 +696,24 @@ mod tests {
         std::fs::set_permissions(&roots, std::fs::Permissions::from_mode(0o777)).unwrap();
         RunNamespace::secure_dir(&roots).unwrap();
         assert_eq!(std::fs::metadata(&roots).unwrap().mode() & 0o777, 0o700);
-        // Someone else's (only root can hand a directory to another user).
+        // Someone else's: as root, ours handed to nobody (65534); as anyone else, a directory
+        // root owns (only root can hand a directory to another user).
         let me = std::fs::metadata("/proc/self").unwrap().uid();
-        if me == 0 {
+        let (theirs, owner) = if me == 0 {
             let c = std::ffi::CString::new(roots.to_str().unwrap()).unwrap();
             // SAFETY: chown(2) on a NUL-terminated path we own.
             assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
-            let err = RunNamespace::secure_dir(&roots).unwrap_err();
-            assert!(matches!(err, ServiceError::UnsafeRoot { .. }), "{err}");
-            assert!(err.to_string().contains("owned by user 65534"), "{err}");
-        }
+            (roots.clone(), 65534)
+        } else {
+            (std::path::PathBuf::from("/usr"), 0)
+        };
+        assert_eq!(std::fs::metadata(&theirs).unwrap().uid(), owner);
+        let err = RunNamespace::secure_dir(&theirs).unwrap_err();
+        assert!(matches!(err, ServiceError::UnsafeRoot { .. }), "{err}");
+        assert!(
+            err.to_string().contains(&format!("owned by user {owner}")),
+            "{err}"
+        );
         // A file where the directory should be.
         let file = dir.join("file");
         std::fs::write(&file, b"x").unwrap();

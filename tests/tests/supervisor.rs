@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 use throng_shared::run::{ActorReport, LearnerReport, Record, ReplayReport, Role, WallClock};
+use throng_shared::wire::TRANSITIONS_PER_BATCH;
 use throng_tests::{Proc, SMALL, TestRun, wait_until};
 
 /// SMALL, with frequent checkpoints and snapshots so crashes lose little.
@@ -202,9 +203,14 @@ fn a_killed_replay_server_restores_its_snapshot_and_every_transition_is_accounte
         stored + dropped,
         "sent {sent} = stored {stored} + dropped {dropped}"
     );
+    // While no replay server listened the actors held their batches and then waited: only
+    // what the dead server had in its inbox (each actor's subscriber buffer and the batches it
+    // had borrowed) may be lost.
+    let services = throng_shared::Config::default().services;
+    let inbox = 2 * 2 * services.transitions_buffer as u64 * TRANSITIONS_PER_BATCH as u64;
     assert!(
-        dropped < sent / 2,
-        "most transitions survived ({dropped} of {sent} lost)"
+        dropped <= inbox,
+        "{dropped} of {sent} transitions lost, more than the dead server's inbox ({inbox})"
     );
 }
 
@@ -338,6 +344,9 @@ fn the_readme_lockstep_command_keeps_completing_rounds() {
     stop(&run, sup);
 }
 
+/// What "at once" means for a run that cannot go on: ended within this of the crash.
+const AT_ONCE: Duration = Duration::from_secs(15);
+
 #[test]
 fn a_crash_inside_a_lockstep_run_ends_it_at_once_naming_the_process() {
     let toml = format!(
@@ -355,8 +364,10 @@ fn a_crash_inside_a_lockstep_run_ends_it_at_once_naming_the_process() {
     kill9(pids(&run)["actor-1"].as_u64().expect("actor-1 pid"));
     let status = sup.wait(Duration::from_secs(60));
     assert!(!status.success(), "the run must fail: {}", sup.log_text());
+    // "At once" (RELIABILITY.md): the supervisor notices the exit on its next poll and stops the
+    // others in order, within AT_ONCE; the wait above gives up only at 60 s.
     assert!(
-        killed.elapsed() < Duration::from_secs(60),
+        killed.elapsed() < AT_ONCE,
         "it waited {:?}",
         killed.elapsed()
     );

@@ -498,6 +498,12 @@ impl Actor {
                         break;
                     }
                 }
+            } else if sender.must_hold(k) {
+                // No replay server, and the retry buffer could not take another step's
+                // transitions: make no more until one is back (back-pressure, as a full
+                // replay server's), so that a replay server's crash loses only its inbox.
+                std::thread::sleep(Duration::from_millis(5));
+                sender.drain()?;
             } else {
                 if vector_steps.is_multiple_of(poll_every) {
                     self.poll_weights(&weights_sub)?;

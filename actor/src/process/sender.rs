@@ -1,6 +1,7 @@
 //! The actor's side of the `transitions/<actor>` service: transitions batched into numbered
 //! [`TransitionBatch`]es, sent with back-pressure, and held in a bounded retry buffer while no
-//! replay server listens.
+//! replay server listens; when that buffer is full the actor waits ([`TransitionSender::must_hold`])
+//! instead of dropping, so a replay server's absence costs time, not transitions.
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -119,6 +120,14 @@ impl TransitionSender {
     /// Transitions queued for a replay server to come back.
     pub fn held(&self) -> u64 {
         self.retry.iter().map(|b| u64::from(b.len)).sum()
+    }
+
+    /// Whether the actor must wait before making `next` more transitions: no replay server
+    /// listens and the retry buffer could not hold them.
+    pub fn must_hold(&self, next: u64) -> bool {
+        !self.retry.is_empty()
+            && self.held() + u64::from(self.staging.len) + next > self.retry_capacity as u64
+            && !self.listening()
     }
 
     fn listening(&self) -> bool {

@@ -168,6 +168,41 @@ pub struct Config {
     pub services: ServicesConfig,
 }
 
+/// Appends to `lines` each leaf of `ours` (under `prefix`) that `defaults` lacks or holds
+/// otherwise.
+fn diff_tables(ours: &toml::Table, defaults: &toml::Table, prefix: &str, lines: &mut Vec<String>) {
+    for (key, value) in ours {
+        let dotted = format!("{prefix}{key}");
+        match (value, defaults.get(key)) {
+            (toml::Value::Table(ours), Some(toml::Value::Table(defaults))) => {
+                diff_tables(ours, defaults, &format!("{dotted}."), lines)
+            }
+            (value, default) if default != Some(value) => {
+                lines.push(format!("{dotted} = {}", toml_inline(value)))
+            }
+            _ => {}
+        }
+    }
+}
+
+/// `value` on one line, as TOML writes it.
+fn toml_inline(value: &toml::Value) -> String {
+    match value {
+        toml::Value::Table(table) => {
+            let fields: Vec<String> = table
+                .iter()
+                .map(|(k, v)| format!("{k} = {}", toml_inline(v)))
+                .collect();
+            format!("{{ {} }}", fields.join(", "))
+        }
+        toml::Value::Array(items) => {
+            let items: Vec<String> = items.iter().map(toml_inline).collect();
+            format!("[{}]", items.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
 impl Default for Config {
     fn default() -> Self {
         // The embedded file is fixed at build time and a test parses and validates it, so a
@@ -250,6 +285,16 @@ impl Config {
     pub fn to_toml(&self) -> String {
         // Every field is a plain number, string, bool, array or table: serialization cannot fail.
         toml::to_string(self).expect("config serializes to TOML")
+    }
+
+    /// Where this configuration differs from the defaults: one `dotted.key = value` line per
+    /// differing leaf (arrays and inline tables whole), in key order.
+    pub fn differences_from_defaults(&self) -> Vec<String> {
+        let table = |config: &Config| toml::Table::try_from(config).unwrap_or_default();
+        let mut lines = Vec::new();
+        diff_tables(&table(self), &table(&Config::default()), "", &mut lines);
+        lines.sort();
+        lines
     }
 
     /// Number of discrete commands in the action grid.

@@ -243,3 +243,20 @@ fn a_stage_is_passed_by_exactly_its_share() {
         .passed_by(50, 50)
     );
 }
+
+#[test]
+fn the_differences_from_the_defaults_name_each_changed_leaf_and_nothing_else() {
+    assert!(Config::default().differences_from_defaults().is_empty());
+    let config = Config::from_toml(
+        "[scenario]\npedestrians = 7\n[robot.actions]\nspeeds = [0.5, 1.0]\n",
+        "t",
+    )
+    .unwrap();
+    assert_eq!(
+        config.differences_from_defaults(),
+        vec![
+            "robot.actions.speeds = [0.5, 1.0]".to_string(),
+            "scenario.pedestrians = 7".to_string()
+        ]
+    );
+}
