@@ -16,7 +16,7 @@ use throng_shared::config::{ConfigArgs, ConfigFiles, Protocol, ScenarioKind};
 use throng_shared::network::device;
 use throng_shared::run::RunDir;
 use throng_shared::seed::Rng;
-use throng_shared::{Config, RunNamespace};
+use throng_shared::{Config, RunNamespace, Stop};
 
 #[derive(Parser)]
 #[command(
@@ -172,13 +172,20 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         frame_steps: usize,
     },
-    /// Print models/README.md's table of shipped models, made from each model's card
-    /// (model.toml), policy file and evaluation records; --write puts it into the README.
+    /// Write the tables made from the shipped models' cards (model.toml), policy files and
+    /// evaluation records: models/README.md's table and cards, and RESULTS.md's first table
+    /// (every model and baseline record in every protocol). Without --write, print them.
     Models {
         /// The folder of shipped models.
         #[arg(long, default_value = "models")]
         dir: PathBuf,
-        /// Replace the generated part of DIR/README.md instead of printing it.
+        /// The baselines' records.
+        #[arg(long, default_value = "docs/results/records")]
+        baselines: PathBuf,
+        /// The results page whose first table is written.
+        #[arg(long, default_value = "RESULTS.md")]
+        results: PathBuf,
+        /// Replace the generated parts of DIR/README.md and RESULTS instead of printing them.
         #[arg(long)]
         write: bool,
     },
@@ -293,7 +300,8 @@ fn run(cli: Cli) -> Result<()> {
             let _span = tracing::info_span!("actor", id = actor_id).entered();
             let ns = RunNamespace::in_domain(&run_id, domain.as_deref())?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
-            let result = Actor::new(&config, identity, run_dir).run(&ns);
+            let stop = Stop::from_signals().context("installing the SIGINT/SIGTERM handler")?;
+            let result = Actor::new(&config, identity, run_dir).run(&ns, &stop);
             throng_shared::services::remove_run_files_if_last(&ns);
             result.context("actor failed")?;
         }
@@ -344,17 +352,36 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
         }
-        Command::Models { dir, write } => {
-            let section = card::readme_section(&card::read_models(&dir)?);
-            if write {
-                let readme = dir.join("README.md");
-                let text = std::fs::read_to_string(&readme)
-                    .with_context(|| format!("reading {}", readme.display()))?;
-                std::fs::write(&readme, card::with_section(&text, &section))
-                    .with_context(|| format!("writing {}", readme.display()))?;
-                println!("wrote {}", readme.display());
-            } else {
-                print!("{section}");
+        Command::Models {
+            dir,
+            baselines,
+            results,
+            write,
+        } => {
+            let models = card::read_models(&dir)?;
+            let mut rows = card::model_rows(&models, &dir.display().to_string());
+            rows.extend(card::baseline_rows(
+                &baselines,
+                &baselines.display().to_string(),
+            )?);
+            let parts = [
+                (
+                    dir.join("README.md"),
+                    card::MODELS_README,
+                    card::readme_section(&models),
+                ),
+                (results, card::RESULTS_TABLE, card::results_table(&rows)),
+            ];
+            for (file, markers, body) in parts {
+                if !write {
+                    println!("{}:\n\n{body}", file.display());
+                    continue;
+                }
+                let text = std::fs::read_to_string(&file)
+                    .with_context(|| format!("reading {}", file.display()))?;
+                std::fs::write(&file, card::with_section(&text, markers, &body))
+                    .with_context(|| format!("writing {}", file.display()))?;
+                println!("wrote {}", file.display());
             }
         }
         Command::Render {
@@ -441,7 +468,8 @@ fn run(cli: Cli) -> Result<()> {
             let config = config.load()?;
             let _span = tracing::info_span!("evaluator").entered();
             let ns = RunNamespace::new(&run_id)?;
-            let result = evaluator::run(&config, &ns);
+            let stop = Stop::from_signals().context("installing the SIGINT/SIGTERM handler")?;
+            let result = evaluator::run(&config, &ns, &stop);
             throng_shared::services::remove_run_files_if_last(&ns);
             result?;
         }

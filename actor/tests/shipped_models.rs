@@ -2,7 +2,8 @@
 //! records exactly: the same outcome in each. A change that alters a shipped model's
 //! behaviour (the simulator, the observation, the policy loading) fails here; the fix is to
 //! re-evaluate (`actor eval --record`, the command at the top of each record) and to say so in
-//! the model's card. models/README.md's table must be what the cards and records say.
+//! the model's card. models/README.md's table and RESULTS.md's first one must be what the
+//! cards and records say.
 
 use std::path::{Path, PathBuf};
 
@@ -32,15 +33,35 @@ fn shipped() -> Vec<ShippedModel> {
     models
 }
 
+/// `file`'s generated part between `markers` is `body`.
+fn assert_generated(file: &Path, markers: card::Markers, body: &str) {
+    let text = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    assert!(
+        text.contains(markers.begin) && card::with_section(&text, markers, body) == text,
+        "{} is stale: run `target/release/actor models --write`",
+        file.display()
+    );
+}
+
 #[test]
-fn models_readme_is_what_the_cards_and_records_say() {
-    let readme_path = models_dir().join("README.md");
-    let readme = std::fs::read_to_string(&readme_path).expect("models/README.md is readable");
-    let section = card::readme_section(&shipped());
-    assert_eq!(
-        card::with_section(&readme, &section),
-        readme,
-        "models/README.md is stale: run `target/release/actor models --write`"
+fn models_readme_and_results_tables_are_what_the_cards_and_records_say() {
+    let models = shipped();
+    assert_generated(
+        &models_dir().join("README.md"),
+        card::MODELS_README,
+        &card::readme_section(&models),
+    );
+    // Paths as `actor models --write` shows them, run from the repository's root.
+    let root = models_dir().join("..");
+    let mut rows = card::model_rows(&models, "models");
+    rows.extend(
+        card::baseline_rows(&root.join("docs/results/records"), "docs/results/records")
+            .expect("the baselines' records"),
+    );
+    assert_generated(
+        &root.join("RESULTS.md"),
+        card::RESULTS_TABLE,
+        &card::results_table(&rows),
     );
 }
 

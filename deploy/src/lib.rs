@@ -12,7 +12,6 @@ pub mod link_bench;
 pub mod process;
 pub mod results;
 pub mod scaling;
-pub mod signals;
 pub mod status;
 pub mod supervisor;
 

@@ -22,8 +22,6 @@ use std::collections::HashMap;
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
 use std::ops::Range;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::time::{Duration, Instant};
 
@@ -32,6 +30,7 @@ use bytemuck::Pod;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{PortFactory as _, ZeroCopySend};
+use throng_shared::Stop;
 use throng_shared::config::Config;
 use throng_shared::services::{self, Ipc, RunNamespace};
 use throng_shared::wire::{self, WeightsHeader};
@@ -94,19 +93,20 @@ impl Endpoint {
     }
 }
 
-/// Runs the bridge of run `ns` at `endpoint` for the remote actors `actors` until SIGINT or
-/// SIGTERM, then carries what is under way for [`DRAIN`] more.
+/// Runs the bridge of run `ns` at `endpoint` for the remote actors `actors` until `stop`
+/// (SIGINT or SIGTERM), then carries what is under way for [`DRAIN`] more.
 pub fn run(
     ns: &RunNamespace,
     config: &Config,
     endpoint: &Endpoint,
     actors: Range<u32>,
+    stop: &Stop,
 ) -> Result<()> {
     let node = ns.node("link")?;
     let session = zenoh::open(endpoint.zenoh_config()?)
         .wait()
         .map_err(|e| anyhow!("opening the Zenoh session at {endpoint:?}: {e}"))?;
-    let stopping = Arc::new(AtomicBool::new(false));
+    let stopping = stop.clone();
     let outgoing = {
         let (ns, config, session, stopping) = (
             ns.clone(),
@@ -120,14 +120,14 @@ pub fn run(
             .spawn(move || {
                 let sent = send_outgoing(&ns, &config, &session, learner_host, actors, &stopping);
                 // A failed sending side stops the process (its supervisor restarts it).
-                stopping.store(true, Ordering::Relaxed);
+                stopping.request();
                 sent
             })
             .context("starting the link's sending thread")?
     };
     tracing::info!(?endpoint, ?actors, "link up");
     let result = receive_incoming(ns, config, &node, &session, endpoint, actors, &stopping);
-    stopping.store(true, Ordering::Relaxed);
+    stopping.request();
     let sent = outgoing
         .join()
         .map_err(|_| anyhow!("the link's sending thread panicked"))?;
@@ -269,9 +269,9 @@ fn send_outgoing(
     session: &zenoh::Session,
     learner_host: bool,
     actors: Range<u32>,
-    stopping: &AtomicBool,
+    stopping: &Stop,
 ) -> Result<()> {
-    let node = ns.quiet_node("link-out")?;
+    let node = ns.node("link-out")?;
     let mut outgoing: Vec<Box<dyn Outgoing>> = Vec::new();
     // Toward the actors' hosts only the newest value matters; toward the learner's nothing may
     // be dropped.
@@ -324,7 +324,7 @@ fn send_outgoing(
         for entry in &mut outgoing {
             sent += entry.forward()?;
         }
-        if stopping.load(Ordering::Relaxed) {
+        if stopping.requested() {
             let at = *stopped_at.get_or_insert_with(Instant::now);
             if at.elapsed() >= DRAIN {
                 return Ok(());
@@ -465,7 +465,7 @@ fn byte_range<'a>(
     })
 }
 
-/// The receiving side (this process's main thread, whose node sees SIGINT/SIGTERM): publishes
+/// The receiving side (this process's main thread): publishes
 /// what arrives from the other host into the local services, until a stop request plus
 /// [`DRAIN`]; on the learner's host it also reports remote actors that have gone silent.
 fn receive_incoming(
@@ -475,7 +475,7 @@ fn receive_incoming(
     session: &zenoh::Session,
     endpoint: &Endpoint,
     actors: Range<u32>,
-    stopping: &Arc<AtomicBool>,
+    stopping: &Stop,
 ) -> Result<()> {
     let learner_host = endpoint.is_learner_host();
     let timeout = Duration::from_secs_f64(config.services.send_timeout).min(STOP_TIMEOUT);
@@ -528,7 +528,7 @@ fn receive_incoming(
     let mut malformed = 0u64;
     let mut stopped_at: Option<Instant> = None;
     loop {
-        if services::stop_requested(node, stopping) {
+        if stopping.requested() {
             let at = *stopped_at.get_or_insert_with(Instant::now);
             if at.elapsed() >= DRAIN {
                 break;
@@ -557,7 +557,7 @@ fn receive_incoming(
                     "dropped a message of the wrong size"
                 );
             }
-            Err(e) if stopping.load(Ordering::Relaxed) => {
+            Err(e) if stopping.requested() => {
                 tracing::warn!("while stopping: {e:#}");
             }
             Err(e) => return Err(e),

@@ -10,11 +10,11 @@
 //!   every 100 ms, and subscribers in both domains note when each version arrives.
 
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
+use throng_shared::Stop;
 use throng_shared::config::Config;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::{TRANSITIONS_PER_BATCH, TransitionBatch, WeightsHeader};
@@ -172,12 +172,12 @@ fn transitions_per_s(
     } else {
         1
     };
-    let node = to.quiet_node("bench-reader")?;
+    let node = to.node("bench-reader")?;
     let subscriber = services::open_transitions(&node, to, config, actor)?
         .subscriber_builder()
         .create()
         .map_err(|e| anyhow!("subscribing to transitions: {e:?}"))?;
-    let stopping = Arc::new(AtomicBool::new(false));
+    let stopping = Stop::manual();
     let sender = {
         let (from, config, stopping) = (from.clone(), config.clone(), stopping.clone());
         std::thread::spawn(move || send_batches(&from, &config, actor, incarnation, stopping))
@@ -212,7 +212,7 @@ fn transitions_per_s(
             batches += 1;
         }
     }
-    stopping.store(true, Ordering::Relaxed);
+    stopping.request();
     let elapsed = first.map_or(Duration::ZERO, |t| t.elapsed()).as_secs_f64();
     sender
         .join()
@@ -231,9 +231,9 @@ fn send_batches(
     config: &Config,
     actor: u32,
     incarnation: u64,
-    stopping: Arc<AtomicBool>,
+    stopping: Stop,
 ) -> Result<()> {
-    let node = ns.quiet_node("bench-sender")?;
+    let node = ns.node("bench-sender")?;
     let service = services::open_transitions(&node, ns, config, actor)?;
     let publisher =
         services::transitions_publisher(&service, stopping.clone(), Duration::from_millis(200))?;
@@ -242,7 +242,7 @@ fn send_batches(
     for t in &mut batch.transitions {
         t.reward = 1.0;
     }
-    while !stopping.load(Ordering::Relaxed) {
+    while !stopping.requested() {
         let mut sample = publisher.loan_uninit().context("loaning a batch")?;
         sample.payload_mut().write(*batch);
         // SAFETY: written just above.
@@ -271,7 +271,7 @@ fn weights_latency(
 ) -> Result<((f64, f64), (f64, f64))> {
     let base = u64::from(round) << 32;
     let sent: Arc<Mutex<Vec<Instant>>> = Arc::new(Mutex::new(Vec::new()));
-    let stopping = Arc::new(AtomicBool::new(false));
+    let stopping = Stop::manual();
     let readers: Vec<_> = [main.clone(), remote.clone()]
         .into_iter()
         .map(|ns| {
@@ -279,7 +279,7 @@ fn weights_latency(
             std::thread::spawn(move || read_weights(&ns, &config, &sent, base, &stopping))
         })
         .collect();
-    let node = main.quiet_node("bench-weights")?;
+    let node = main.node("bench-weights")?;
     let publisher = services::WEIGHTS
         .open(&node, main, config)?
         .publisher_builder()
@@ -311,7 +311,7 @@ fn weights_latency(
         std::thread::sleep(WEIGHTS_PERIOD);
     }
     std::thread::sleep(Duration::from_millis(500));
-    stopping.store(true, Ordering::Relaxed);
+    stopping.request();
     let mut figures = Vec::new();
     for reader in readers {
         let mut ms = reader.join().map_err(|_| anyhow!("a reader panicked"))??;
@@ -332,9 +332,9 @@ fn read_weights(
     config: &Config,
     sent: &Mutex<Vec<Instant>>,
     base: u64,
-    stopping: &AtomicBool,
+    stopping: &Stop,
 ) -> Result<Vec<f64>> {
-    let node = ns.quiet_node("bench-weights-reader")?;
+    let node = ns.node("bench-weights-reader")?;
     let subscriber = services::WEIGHTS
         .open(&node, ns, config)?
         .subscriber_builder()
@@ -342,7 +342,7 @@ fn read_weights(
         .map_err(|e| anyhow!("subscribing to weights: {e:?}"))?;
     let mut seen = base;
     let mut ms = Vec::new();
-    while !stopping.load(Ordering::Relaxed) {
+    while !stopping.requested() {
         let Some(sample) = subscriber.receive().context("receiving weights")? else {
             std::thread::sleep(Duration::from_micros(20));
             continue;

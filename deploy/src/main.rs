@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use throng_deploy::link::{self, Endpoint};
 use throng_deploy::supervisor::Host;
 use throng_deploy::{link_bench, results, scaling, supervisor};
+use throng_shared::Stop;
 use throng_shared::config::ConfigArgs;
 use throng_shared::services::RunNamespace;
 
@@ -204,6 +205,12 @@ enum Command {
     },
 }
 
+/// The process's stop, for the commands that run until SIGINT/SIGTERM: the first signal asks
+/// for an orderly stop, a second forces one.
+fn process_stop() -> Result<Stop> {
+    Stop::from_signals().context("installing the SIGINT/SIGTERM handler")
+}
+
 fn main() {
     throng_shared::logging::init("supervisor");
     match run(Cli::parse()) {
@@ -246,7 +253,7 @@ fn run(cli: Cli) -> Result<i32> {
                 duration: duration.map(Duration::from_secs_f64),
                 bin_dir: resolve_bin_dir(bin_dir)?,
             };
-            let outcome = supervisor::run(&launch)?;
+            let outcome = supervisor::run(&launch, &process_stop()?)?;
             Ok(if outcome.clean { 0 } else { 1 })
         }
         Command::Actors {
@@ -274,7 +281,7 @@ fn run(cli: Cli) -> Result<i32> {
                 duration: duration.map(Duration::from_secs_f64),
                 bin_dir: resolve_bin_dir(bin_dir)?,
             };
-            let outcome = supervisor::run(&launch)?;
+            let outcome = supervisor::run(&launch, &process_stop()?)?;
             Ok(if outcome.clean { 0 } else { 1 })
         }
         Command::Link {
@@ -293,7 +300,14 @@ fn run(cli: Cli) -> Result<i32> {
                 (None, None) => anyhow::bail!("--listen or --connect is needed"),
             };
             let ns = RunNamespace::in_domain(&run_id, domain.as_deref())?;
-            let result = link::run(&ns, &config, &endpoint, first_actor..first_actor + actors);
+            let stop = process_stop()?;
+            let result = link::run(
+                &ns,
+                &config,
+                &endpoint,
+                first_actor..first_actor + actors,
+                &stop,
+            );
             throng_shared::services::remove_run_files_if_last(&ns);
             result?;
             Ok(0)
@@ -342,6 +356,7 @@ fn run(cli: Cli) -> Result<i32> {
                 &prefix,
                 &out,
                 remote.as_ref(),
+                &process_stop()?,
             )?;
             println!("wrote {0}/scaling.csv and {0}/scaling.png", out.display());
             Ok(0)
@@ -377,7 +392,7 @@ fn run(cli: Cli) -> Result<i32> {
                 results_file: out,
                 figures_dir: figures,
             };
-            results::run(&plan)?;
+            results::run(&plan, &process_stop()?)?;
             Ok(0)
         }
         Command::BenchLink {

@@ -1,8 +1,9 @@
 //! The results table, reproducible with one command: trains every requested recipe (a named
 //! configuration: `deploy/configs/<name>.toml`, or the defaults for DQN) on every seed (timed
 //! runs, as a user runs them), evaluates each final policy and the Social Force and ORCA robots
-//! in every protocol with `actor eval`, and writes the tables, with 95 % confidence intervals,
-//! and one learning-curve figure per recipe into RESULTS.md between its markers.
+//! in every protocol with `actor eval` (each evaluation's record under `<figures>/records/results/`,
+//! linked from its row), and writes the tables, with 95 % confidence intervals, and one
+//! learning-curve figure per recipe into RESULTS.md between its markers.
 //!
 //! A run already trained (its learner wrote its exit report) is evaluated, not trained again,
 //! so an interrupted experiment continues where it stopped.
@@ -12,6 +13,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use throng_shared::Stop;
 use throng_shared::config::{Algorithm, Config};
 use throng_shared::run::{EvalSummary, Record, Role, RunDir, read_metrics};
 
@@ -26,6 +28,8 @@ const END: &str = "<!-- results:end -->";
 struct Setting {
     /// The table's heading.
     title: &'static str,
+    /// Its name in record file names.
+    name: &'static str,
     /// `actor eval` options beyond the policy, seed and episodes.
     args: &'static [&'static str],
     /// Whether the protocol fixes its own number of test cases.
@@ -38,6 +42,7 @@ struct Setting {
 const SETTINGS: [Setting; 3] = [
     Setting {
         title: "Hallway, 10 people who see the robot (the training scenario)",
+        name: "hallway",
         args: &[
             "--scenario",
             "hallway",
@@ -54,6 +59,7 @@ const SETTINGS: [Setting; 3] = [
     },
     Setting {
         title: "Hallway, 10 people who do not see the robot",
+        name: "hallway-invisible",
         args: &[
             "--scenario",
             "hallway",
@@ -70,6 +76,7 @@ const SETTINGS: [Setting; 3] = [
     },
     Setting {
         title: "CrowdNav protocol (`actor eval --protocol crowdnav`: circle crossing, 5 ORCA humans, invisible robot, 25 s, 500 test cases)",
+        name: "crowdnav",
         args: &["--protocol", "crowdnav"],
         own_episodes: true,
     },
@@ -163,16 +170,18 @@ pub struct Plan {
 struct Row {
     label: String,
     summaries: Vec<EvalSummary>,
+    /// The evaluation record of each setting.
+    records: Vec<PathBuf>,
 }
 
 /// Runs the plan: training (where not done yet), evaluation, figures, RESULTS.md.
-pub fn run(plan: &Plan) -> Result<()> {
+pub fn run(plan: &Plan, stop: &Stop) -> Result<()> {
     let mut groups: Vec<(&Recipe, Vec<Row>)> = Vec::new();
     for recipe in &plan.recipes {
         let mut rows = Vec::new();
         let mut run_dirs = Vec::new();
         for &seed in &plan.seeds {
-            let run_dir = train(plan, recipe, seed)?;
+            let run_dir = train(plan, recipe, seed, stop)?;
             let label = format!("{} seed {seed}", recipe.name);
             eprintln!("results: evaluating {label}");
             rows.push(evaluate(
@@ -203,7 +212,7 @@ fn run_of(recipe: &Recipe, seed: u64) -> (String, RunDir) {
 }
 
 /// Trains `recipe` on `seed` for the plan's duration unless that run already finished.
-fn train(plan: &Plan, recipe: &Recipe, seed: u64) -> Result<RunDir> {
+fn train(plan: &Plan, recipe: &Recipe, seed: u64, stop: &Stop) -> Result<RunDir> {
     let mut config = recipe.config.clone();
     config.run.seed = seed;
     let (run_id, run_dir) = run_of(recipe, seed);
@@ -230,8 +239,8 @@ fn train(plan: &Plan, recipe: &Recipe, seed: u64) -> Result<RunDir> {
         duration: Some(plan.duration),
         bin_dir: plan.bin_dir.clone(),
     };
-    let outcome = supervisor::run(&launch)?;
-    if crate::signals::received() > 0 {
+    let outcome = supervisor::run(&launch, stop)?;
+    if stop.requested() {
         bail!("interrupted while training {run_id}; run again to continue");
     }
     if !outcome.clean {
@@ -243,11 +252,24 @@ fn train(plan: &Plan, recipe: &Recipe, seed: u64) -> Result<RunDir> {
 /// Evaluates `policy` in every setting.
 fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
     let mut summaries = Vec::new();
+    let mut records = Vec::new();
     for setting in SETTINGS {
+        let record = plan
+            .figures_dir
+            .join("records")
+            .join("results")
+            .join(format!(
+                "{}-{}-seed{}.txt",
+                label.replace(' ', "-"),
+                setting.name,
+                plan.eval_seed
+            ));
         let mut command = Command::new(plan.bin_dir.join("actor"));
         command
             .args(["eval", "--json", "--policy", policy])
             .args(["--seed", &plan.eval_seed.to_string()])
+            .arg("--record")
+            .arg(&record)
             .args(setting.args);
         if !setting.own_episodes {
             command.args(["--episodes", &plan.episodes.to_string()]);
@@ -266,8 +288,13 @@ fn evaluate(plan: &Plan, policy: &str, label: String) -> Result<Row> {
             serde_json::from_slice(&output.stdout)
                 .with_context(|| format!("actor eval of {policy} printed no JSON"))?,
         );
+        records.push(record);
     }
-    Ok(Row { label, summaries })
+    Ok(Row {
+        label,
+        summaries,
+        records,
+    })
 }
 
 /// Where the learning-curve figure of `recipe` goes.
@@ -336,9 +363,9 @@ fn percent(value: f64) -> String {
 }
 
 /// One table row of `summary`.
-fn table_row(label: &str, summary: &EvalSummary) -> String {
+fn table_row(label: &str, summary: &EvalSummary, record: &Path) -> String {
     format!(
-        "| {label} | {} | {} | {} | {} | {} | {} |\n",
+        "| {label} | {} | {} | {} | {} | {} | {} | [record]({}) |\n",
         rate(summary.success_rate, summary.success_rate_ci95),
         rate(
             summary.person_collision_rate,
@@ -348,6 +375,7 @@ fn table_row(label: &str, summary: &EvalSummary) -> String {
         time(summary),
         percent(summary.discomfort_frequency),
         percent(summary.danger_frequency),
+        record.display(),
     )
 }
 
@@ -374,7 +402,7 @@ fn spread(rows: &[Row], s: usize, field: fn(&EvalSummary) -> f64) -> String {
 /// The generated part of RESULTS.md.
 fn render(plan: &Plan, groups: &[(&Recipe, Vec<Row>)], baselines: &[Row]) -> String {
     let mut md = format!(
-        "## Results table\n\n`supervisor results --recipes {} --seeds {} --duration {} \
+        "`supervisor results --recipes {} --seeds {} --duration {} \
          --episodes {} --eval-seed {}` ({} actors per run; {} cores; configurations: {}). Rates \
          in %, with 95 % confidence intervals (Wilson); time to goal in s over successes \
          (bootstrap interval); discomfort: share of steps with a person within {} m (edge to \
@@ -404,14 +432,14 @@ fn render(plan: &Plan, groups: &[(&Recipe, Vec<Row>)], baselines: &[Row]) -> Str
     for (s, setting) in SETTINGS.iter().enumerate() {
         md.push_str(&format!("### {}\n\n", setting.title));
         md.push_str(
-            "| policy | success | person collisions | timeouts | time to goal | discomfort | CrowdNav discomfort |\n|---|---|---|---|---|---|---|\n",
+            "| policy | success | person collisions | timeouts | time to goal | discomfort | CrowdNav discomfort | record |\n|---|---|---|---|---|---|---|---|\n",
         );
         for (recipe, rows) in groups {
             for row in rows {
-                md.push_str(&table_row(&row.label, &row.summaries[s]));
+                md.push_str(&table_row(&row.label, &row.summaries[s], &row.records[s]));
             }
             md.push_str(&format!(
-                "| {} mean (min–max) of {} seeds | {} | {} | {} | | {} | |\n",
+                "| {} mean (min–max) of {} seeds | {} | {} | {} | | {} | | |\n",
                 recipe.name,
                 rows.len(),
                 spread(rows, s, |e| e.success_rate),
@@ -421,12 +449,12 @@ fn render(plan: &Plan, groups: &[(&Recipe, Vec<Row>)], baselines: &[Row]) -> Str
             ));
         }
         for row in baselines {
-            md.push_str(&table_row(&row.label, &row.summaries[s]));
+            md.push_str(&table_row(&row.label, &row.summaries[s], &row.records[s]));
         }
         if setting.own_episodes {
             for (method, success) in PUBLISHED {
                 md.push_str(&format!(
-                    "| {method} (published, full human states) | {:.1} | | | | | |\n",
+                    "| {method} (published, full human states) | {:.1} | | | | | | |\n",
                     100.0 * success
                 ));
             }

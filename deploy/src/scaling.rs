@@ -8,6 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use throng_shared::Stop;
 use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role, RunDir};
 
 use crate::supervisor::{self, Launch};
@@ -38,6 +39,7 @@ pub fn experiment(
     prefix: &str,
     out: &Path,
     remote: Option<&RemoteActors>,
+    stop: &Stop,
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let config_file = out.join("config.toml");
@@ -61,7 +63,7 @@ pub fn experiment(
         let actor_host = remote
             .map(|r| start_actor_host(&launch, r, &config_file, duration))
             .transpose()?;
-        let outcome = supervisor::run(&launch);
+        let outcome = supervisor::run(&launch, stop);
         if let Some(mut host) = actor_host {
             let status = host.wait().context("waiting for the actor host")?;
             if !status.success() {
@@ -69,7 +71,7 @@ pub fn experiment(
             }
         }
         let outcome = outcome?;
-        if crate::signals::received() > 0 {
+        if stop.requested() {
             bail!(
                 "interrupted; {} holds the rows measured so far",
                 csv.display()

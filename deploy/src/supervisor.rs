@@ -20,13 +20,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::*;
+use throng_shared::Stop;
 use throng_shared::config::Config;
 use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Report, Role, RunDir};
 use throng_shared::services::{self, Ipc, RunNamespace};
 
 use crate::link::Endpoint;
 use crate::process::{Check, Process};
-use crate::signals;
 use crate::status::Status;
 
 /// A host of actors only stops when the learner's status has not arrived for this long.
@@ -234,9 +234,8 @@ impl Launch {
 }
 
 /// Runs one training run (or, on a host of actors, its part of one) to its end.
-pub fn run(launch: &Launch) -> Result<Outcome> {
+pub fn run(launch: &Launch, stop: &Stop) -> Result<Outcome> {
     launch.check()?;
-    signals::install().context("installing signal handlers")?;
     let ns = RunNamespace::in_domain(&launch.run_id, launch.domain())?;
     check_not_running(&ns)?;
     let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
@@ -245,7 +244,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
     let config_file = run_dir.config_file();
     throng_shared::run::write_atomic(&config_file, launch.config.to_toml().as_bytes())
         .with_context(|| format!("writing {}", config_file.display()))?;
-    let node = ns.quiet_node("supervisor")?;
+    let node = ns.node("supervisor")?;
     // Remains of an earlier, killed run with this id would block the services.
     let cleaned = node.try_cleanup_dead_nodes().cleanups;
     if cleaned > 0 {
@@ -264,7 +263,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
     let lockstep = launch.config.lockstep.enabled && launch.config.lockstep.rounds > 0;
 
     loop {
-        if signals::received() > 0 {
+        if stop.requested() {
             tracing::info!("stop requested");
             break;
         }
@@ -358,7 +357,7 @@ pub fn run(launch: &Launch) -> Result<Outcome> {
     }
     bar.finish_and_clear();
 
-    let forced = || signals::received() > 1;
+    let forced = || Stop::signals() > 1;
     let clean = stop_children(&mut children, &forced)?;
     status.poll()?;
     drop(status);

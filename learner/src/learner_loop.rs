@@ -31,6 +31,7 @@ use throng_shared::run::{
 };
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_PRIORITY_UPDATES, RunNamespace};
+use throng_shared::stop::Stop;
 use throng_shared::weights::{self, PolicyFile, Publication};
 use throng_shared::wire::{
     EpisodeStats, EvaluationResult, LearnerStatus, PriorityUpdate, ReplayStats, WeightsHeader,
@@ -207,9 +208,9 @@ impl Learner {
         Ok(())
     }
 
-    /// Runs until SIGINT/SIGTERM, `learner.max_updates`, or the last lockstep round; then
-    /// checkpoints and writes its report.
-    pub fn run(mut self, ns: &RunNamespace) -> Result<LearnerReport> {
+    /// Runs until `stop` (SIGINT/SIGTERM), `learner.max_updates`, or the last lockstep round;
+    /// then checkpoints and writes its report.
+    pub fn run(mut self, ns: &RunNamespace, stop: &Stop) -> Result<LearnerReport> {
         throng_shared::run::write_atomic(
             &self.run_dir.config_file(),
             self.config.to_toml().as_bytes(),
@@ -284,9 +285,7 @@ impl Learner {
             .then(|| Duration::from_secs_f64(self.config.learner.checkpoint_seconds));
         let mut last_checkpoint = Instant::now();
         'run: loop {
-            if node.wait(Duration::ZERO).is_err()
-                || (max_updates > 0 && self.state.updates >= max_updates)
-            {
+            if stop.requested() || (max_updates > 0 && self.state.updates >= max_updates) {
                 break;
             }
             if last_connect.elapsed() >= Duration::from_millis(50) {
@@ -319,7 +318,7 @@ impl Learner {
                     });
                     let wait = Instant::now();
                     let delivery = loop {
-                        if node.wait(Duration::ZERO).is_err() {
+                        if stop.requested() {
                             break 'run;
                         }
                         weights_pub

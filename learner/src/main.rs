@@ -6,9 +6,9 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use throng_learner::plots::{Plots, XAxis};
 use throng_learner::{Learner, bench};
-use throng_shared::RunNamespace;
 use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
 use throng_shared::run::RunDir;
+use throng_shared::{RunNamespace, Stop};
 
 #[derive(Parser)]
 #[command(
@@ -96,7 +96,8 @@ fn run(cli: Cli) -> Result<()> {
             let _span = tracing::info_span!("learner").entered();
             let ns = RunNamespace::new(&run_id)?;
             let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
-            let result = Learner::new(&config, run_dir, resume)?.run(&ns);
+            let stop = Stop::from_signals().context("installing the SIGINT/SIGTERM handler")?;
+            let result = Learner::new(&config, run_dir, resume)?.run(&ns, &stop);
             throng_shared::services::remove_run_files_if_last(&ns);
             result?;
             Ok(())

@@ -6,8 +6,6 @@
 //! on demand, so that every request carries the round and the count of priority updates sent
 //! before it (the replay server answers only once both have been applied).
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -19,6 +17,7 @@ use throng_shared::backoff::Backoff;
 use throng_shared::config::Config;
 use throng_shared::network::device;
 use throng_shared::services::{self, RunNamespace};
+use throng_shared::stop::Stop;
 use throng_shared::wire::{SampleRequest, SampleStatus};
 
 /// The polls for a sample response: a live server answers within its idle sleep (at most 1 ms),
@@ -55,7 +54,9 @@ pub struct Demand {
 pub struct Pipeline {
     batches: Receiver<Result<Delivery>>,
     demands: Option<Sender<Demand>>,
-    stop: Arc<AtomicBool>,
+    /// The thread's own stop, requested when the pipeline is dropped (not the process's: the
+    /// learner, not a signal, decides when its data stops).
+    stop: Stop,
     handle: Option<JoinHandle<()>>,
 }
 
@@ -78,7 +79,7 @@ impl Pipeline {
         } else {
             (None, None)
         };
-        let stop = Arc::new(AtomicBool::new(false));
+        let stop = Stop::manual();
         let (config, ns, flag) = (config.clone(), ns.clone(), stop.clone());
         let handle = std::thread::Builder::new()
             .name("learner-pipeline".into())
@@ -115,7 +116,7 @@ impl Pipeline {
 
 impl Drop for Pipeline {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
+        self.stop.request();
         // Unblocks a thread waiting to hand over a batch.
         while self.batches.try_recv().is_ok() {}
         self.demands = None;
@@ -130,9 +131,9 @@ fn fetch_loop(
     ns: &RunNamespace,
     tx: &Sender<Result<Delivery>>,
     demands: Option<&Receiver<Demand>>,
-    stop: &AtomicBool,
+    stop: &Stop,
 ) -> Result<()> {
-    let node = ns.quiet_node("learner-pipeline")?;
+    let node = ns.node("learner-pipeline")?;
     let client = services::open_sample(&node, ns, config)?
         .client_builder()
         .create()
@@ -141,7 +142,7 @@ fn fetch_loop(
     let mut host = HostBatch::new(config);
     let batch_size = config.batch_size() as u32;
     let response_timeout = Duration::from_secs_f64(config.services.send_timeout);
-    'request: while !stop.load(Ordering::Relaxed) {
+    'request: while !stop.requested() {
         let demand = match demands {
             Some(rx) => match rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(d) => Some(d),
@@ -159,7 +160,7 @@ fn fetch_loop(
         };
         let mut server_wait = Duration::ZERO;
         loop {
-            if stop.load(Ordering::Relaxed) {
+            if stop.requested() {
                 return Ok(());
             }
             let attempt = Instant::now();
@@ -171,7 +172,7 @@ fn fetch_loop(
                 if let Some(r) = pending.receive().context("receiving a sample response")? {
                     break Some(r);
                 }
-                if stop.load(Ordering::Relaxed) {
+                if stop.requested() {
                     return Ok(());
                 }
                 // No replay server (yet, or it is restarting), or one that died holding the

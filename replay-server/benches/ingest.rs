@@ -56,13 +56,14 @@ fn streams(config: &Config, actor: u32, incarnation: u64) -> Vec<SyntheticStream
 fn publish(run_id: &str, actor: u32) {
     let config = config();
     let ns = RunNamespace::new(run_id).expect("run id");
-    let node = ns
-        .quiet_node(&format!("bench-actor-{actor}"))
-        .expect("node");
+    let node = ns.node(&format!("bench-actor-{actor}")).expect("node");
     let service = services::open_transitions(&node, &ns, &config, actor).expect("service");
-    let stopping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let publisher = services::transitions_publisher(&service, stopping, Duration::from_secs(2))
-        .expect("publisher");
+    let publisher = services::transitions_publisher(
+        &service,
+        throng_shared::Stop::manual(),
+        Duration::from_secs(2),
+    )
+    .expect("publisher");
     let mut streams = streams(&config, actor, 1);
     let mut batch = empty_batch(actor, 1);
     use iceoryx2::prelude::PortFactory as _;
@@ -103,7 +104,7 @@ fn main() {
         );
     }
     let before = server.stats();
-    let node = ns.quiet_node("bench-replay").expect("node");
+    let node = ns.node("bench-replay").expect("node");
     let services: Vec<_> = (0..2)
         .map(|a| services::open_transitions(&node, &ns, &config, a).expect("service"))
         .collect();

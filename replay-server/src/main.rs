@@ -1,11 +1,11 @@
 //! `replay-server`: the run's replay table, served over iceoryx2 until SIGINT/SIGTERM.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Parser;
 use throng_replay::ReplayServer;
-use throng_shared::RunNamespace;
 use throng_shared::config::ConfigArgs;
 use throng_shared::run::RunDir;
+use throng_shared::{RunNamespace, Stop};
 
 #[derive(Parser)]
 #[command(
@@ -39,7 +39,8 @@ fn run(cli: Cli) -> Result<()> {
     let _span = tracing::info_span!("replay").entered();
     let ns = RunNamespace::new(&cli.run_id)?;
     let run_dir = RunDir::new(&config.run.runs_dir, &cli.run_id);
-    let result = ReplayServer::new(&config, cli.actors, run_dir)?.run(&ns);
+    let stop = Stop::from_signals().context("installing the SIGINT/SIGTERM handler")?;
+    let result = ReplayServer::new(&config, cli.actors, run_dir)?.run(&ns, &stop);
     throng_shared::services::remove_run_files_if_last(&ns);
     result?;
     Ok(())

@@ -24,6 +24,7 @@ use throng_shared::config::Config;
 use throng_shared::run::{Role, RunDir};
 use throng_shared::seed::{Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_SAMPLE_BATCH, RunNamespace};
+use throng_shared::stop::Stop;
 use throng_shared::wire::{
     END_OF_ROUND, PriorityUpdate, RejectReason, ReplayStats, SampleRequest, SampleResponseHeader,
     SampleStatus, SampledTransition, TRANSITIONS_PER_BATCH, Transition, TransitionBatch,
@@ -334,8 +335,9 @@ impl ReplayServer {
         out
     }
 
-    /// Runs the service loop until SIGINT/SIGTERM; writes a final snapshot and the report.
-    pub fn run(mut self, ns: &RunNamespace) -> Result<ReplayStats> {
+    /// Runs the service loop until `stop` (SIGINT/SIGTERM); writes a final snapshot and the
+    /// report.
+    pub fn run(mut self, ns: &RunNamespace, stop: &Stop) -> Result<ReplayStats> {
         let node = ns.node(&Role::ReplayServer.to_string())?;
         let _janitor = Janitor::spawn(ns, "replay-janitor", Duration::from_millis(100));
         let transitions = (0..self.actors)
@@ -376,7 +378,7 @@ impl ReplayServer {
         let mut turn = Instant::now();
         let mut idle = IDLE;
         loop {
-            if node.wait(Duration::ZERO).is_err() {
+            if stop.requested() {
                 break;
             }
             let mut worked = self.drain_priorities(&priorities)?;

@@ -13,6 +13,7 @@
 //! - [`backoff`]: the sleeps of every poll loop, short at first and doubling while idle.
 //! - [`run`]: the files a run leaves (roles, reports, metrics records, checkpoint layout),
 //!   and crash-safe writes.
+//! - [`stop`]: the one stop signal every process's loops and threads check.
 //! - [`plot`]: the font every picture uses; [`logging`]: the log set-up of every binary.
 #![deny(missing_docs)]
 
@@ -25,6 +26,7 @@ pub mod plot;
 pub mod run;
 pub mod seed;
 pub mod services;
+pub mod stop;
 pub mod weights;
 pub mod wire;
 
@@ -32,4 +34,5 @@ pub use config::{Algorithm, Config, ConfigError};
 pub use network::{CriticNetwork, NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
 pub use seed::{Rng, Stream};
 pub use services::{Ipc, RunNamespace, ServiceError};
+pub use stop::Stop;
 pub use wire::{EpisodeStats, Observation, Outcome, Transition, TransitionBatch, WeightsHeader};

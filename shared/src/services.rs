@@ -196,20 +196,10 @@ impl RunNamespace {
         &self.iceoryx
     }
 
-    /// Creates a node named `name` in the run. iceoryx2 handles SIGINT and SIGTERM for it:
-    /// `node.wait(..)` returns an error once either arrives. The handler is installed at the
-    /// first wait, so this waits once right away.
+    /// Creates a node named `name` in the run. iceoryx2 leaves the signals alone: SIGINT and
+    /// SIGTERM reach the process's [`Stop`](crate::stop::Stop), which every loop checks (a node
+    /// is not `Send`, so each thread that talks to iceoryx2 creates its own).
     pub fn node(&self, name: &str) -> Result<Node<Ipc>, ServiceError> {
-        self.node_with(name, SignalHandlingMode::HandleTerminationRequests)
-    }
-
-    /// A node that leaves signals alone: for helper threads (a node is not `Send`, so each
-    /// thread that talks to iceoryx2 creates its own).
-    pub fn quiet_node(&self, name: &str) -> Result<Node<Ipc>, ServiceError> {
-        self.node_with(name, SignalHandlingMode::Disabled)
-    }
-
-    fn node_with(&self, name: &str, mode: SignalHandlingMode) -> Result<Node<Ipc>, ServiceError> {
         let err = |message: String| ServiceError::Node {
             name: name.to_string(),
             message,
@@ -219,14 +209,9 @@ impl RunNamespace {
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&self.iceoryx)
-            .signal_handling_mode(mode)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| err(format!("{e:?}")))?;
-        if mode == SignalHandlingMode::HandleTerminationRequests {
-            // Installs iceoryx2's signal handler now rather than at the first real wait; a
-            // signal already pending ends the process's loops at their first check.
-            let _ = node.wait(std::time::Duration::ZERO);
-        }
         Ok(node)
     }
 }
@@ -487,11 +472,10 @@ const BACKPRESSURE_SLEEP: Backoff = Backoff::new(
 /// The publisher side of `transitions`: blocks (back-pressure) rather than dropping, except
 /// once the process is stopping: then a send that has waited `timeout` for buffer space gives
 /// up (`SendError::UnableToDeliver`), so a stopping actor is never held forever by a replay
-/// server that no longer takes data in. A SIGINT/SIGTERM that arrives while a send waits sets
-/// `stopping` (see [`stop_requested`]).
+/// server that no longer takes data in.
 pub fn transitions_publisher(
     service: &PubSubPort<TransitionBatch>,
-    stopping: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    stop: crate::stop::Stop,
     timeout: std::time::Duration,
 ) -> Result<iceoryx2::port::publisher::Publisher<Ipc, TransitionBatch, ()>, ServiceError> {
     use iceoryx2::port::BackpressureAction;
@@ -500,10 +484,7 @@ pub fn transitions_publisher(
         .max_loaned_samples(2)
         .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
         .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-            if termination_signalled() {
-                stopping.store(true, std::sync::atomic::Ordering::Relaxed);
-            }
-            if stopping.load(std::sync::atomic::Ordering::Relaxed) && info.elapsed_time >= timeout {
+            if stop.requested() && info.elapsed_time >= timeout {
                 return BackpressureAction::DiscardDataAndFail;
             }
             // iceoryx2 yields between retries, thousands of times before it sleeps: on a
@@ -523,26 +504,6 @@ pub fn transitions_publisher(
             service: service.name().as_str().to_string(),
             message: format!("{e:?}"),
         })
-}
-
-/// Whether iceoryx2's handler caught SIGINT/SIGTERM since the last look. The signal is consumed
-/// by looking (iceoryx2 keeps only the last one), so every place that looks must record it in
-/// one shared flag: [`stop_requested`] and the transitions publisher do.
-fn termination_signalled() -> bool {
-    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
-}
-
-/// Whether the process was asked to stop; the answer is remembered in `stopping`.
-pub fn stop_requested(node: &Node<Ipc>, stopping: &std::sync::atomic::AtomicBool) -> bool {
-    use std::sync::atomic::Ordering;
-    if stopping.load(Ordering::Relaxed) {
-        return true;
-    }
-    if node.wait(std::time::Duration::ZERO).is_err() {
-        stopping.store(true, Ordering::Relaxed);
-        return true;
-    }
-    false
 }
 
 /// Sends a copy of `value`, retrying when a signal interrupted a send that was waiting for
@@ -607,7 +568,7 @@ pub fn shm_files(ns: &RunNamespace) -> Vec<PathBuf> {
 /// cleans the dead node; with a janitor in the publisher's own process it recovers within a
 /// period (measured: 14 ms after the kill at a 50 ms period). Dropping the janitor stops it.
 pub struct Janitor {
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    stop: crate::stop::Stop,
     cleaned: std::sync::Arc<std::sync::atomic::AtomicU64>,
     handle: Option<std::thread::JoinHandle<()>>,
 }
@@ -615,21 +576,21 @@ pub struct Janitor {
 impl Janitor {
     /// Starts the janitor of `ns`; its node is named `name`.
     pub fn spawn(ns: &RunNamespace, name: &str, period: std::time::Duration) -> Self {
-        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        use std::sync::atomic::{AtomicU64, Ordering};
+        let stop = crate::stop::Stop::manual();
         let cleaned = std::sync::Arc::new(AtomicU64::new(0));
         let (ns, name) = (ns.clone(), name.to_string());
         let (stop_flag, counter) = (stop.clone(), cleaned.clone());
         let handle = std::thread::spawn(move || {
             // A node is not Send: the janitor's is created on its own thread.
-            let node = match ns.quiet_node(&name) {
+            let node = match ns.node(&name) {
                 Ok(node) => node,
                 Err(e) => {
                     tracing::warn!("janitor disabled: {e}");
                     return;
                 }
             };
-            while !stop_flag.load(Ordering::Relaxed) {
+            while !stop_flag.requested() {
                 let state = node.try_cleanup_dead_nodes();
                 if state.cleanups > 0 {
                     counter.fetch_add(state.cleanups, Ordering::Relaxed);
@@ -653,7 +614,7 @@ impl Janitor {
 
 impl Drop for Janitor {
     fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.stop.request();
         if let Some(handle) = self.handle.take() {
             let _ = handle.join();
         }
@@ -724,7 +685,7 @@ mod tests {
     #[test]
     fn a_refused_open_names_the_service_of_the_family() {
         let ns = RunNamespace::new(&format!("svc-test-{}", std::process::id())).unwrap();
-        let node = ns.quiet_node("svc-test").unwrap();
+        let node = ns.node("svc-test").unwrap();
         let mut config = Config::default();
         config.services.transitions_buffer = 4;
         let created = open_transitions(&node, &ns, &config, 3).unwrap();

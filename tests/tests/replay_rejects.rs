@@ -1,10 +1,9 @@
 //! Every reason the replay server rejects input for, sent through its real `transitions`
 //! service: each bad transition is counted under its reason and never stored.
 
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
+use throng_shared::Stop;
 use throng_shared::config::Config;
 use throng_shared::run::{ReplayReport, Role};
 use throng_shared::services::{self, RunNamespace};
@@ -52,12 +51,9 @@ fn each_reject_reason_is_counted_through_the_service_and_nothing_bad_is_stored()
     let ns = RunNamespace::new(&run.run_id).expect("a valid run id");
     let node = ns.node("reject-test").expect("an iceoryx2 node");
     let service = services::open_transitions(&node, &ns, &config, 0).expect("transitions/0");
-    let publisher = services::transitions_publisher(
-        &service,
-        Arc::new(AtomicBool::new(false)),
-        Duration::from_secs(2),
-    )
-    .expect("a transitions publisher");
+    let publisher =
+        services::transitions_publisher(&service, Stop::manual(), Duration::from_secs(2))
+            .expect("a transitions publisher");
 
     let beams = config.laser.beams();
     let max_mm = (config.laser.max_range * 1000.0) as u16;

@@ -16,8 +16,6 @@
 //! Lockstep mode: each round the actor runs exactly `steps_per_round` env steps, marks its last
 //! batch END_OF_ROUND, and waits for the weights that close the round.
 
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -36,6 +34,7 @@ use throng_shared::network::{ObservationBatch, device};
 use throng_shared::run::{ActorReport, CounterFile, Role, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
+use throng_shared::stop::Stop;
 use throng_shared::weights;
 use throng_shared::wire::{
     ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Transition,
@@ -409,15 +408,14 @@ impl Actor {
 
     /// Runs until SIGINT/SIGTERM (or, in lockstep mode, the configured rounds), then flushes
     /// what it holds and writes its report.
-    pub fn run(mut self, ns: &RunNamespace) -> Result<ActorReport> {
+    pub fn run(mut self, ns: &RunNamespace, stop: &Stop) -> Result<ActorReport> {
         let name = Role::Actor(self.identity.actor_id).to_string();
         let node = ns.node(&name)?;
         let _janitor = Janitor::spawn(ns, &format!("{name}-janitor"), Duration::from_millis(50));
         let transitions =
             services::open_transitions(&node, ns, &self.config, self.identity.actor_id)?;
-        let stopping = Arc::new(AtomicBool::new(false));
         let timeout = Duration::from_secs_f64(self.config.services.send_timeout);
-        let publisher = services::transitions_publisher(&transitions, stopping.clone(), timeout)?;
+        let publisher = services::transitions_publisher(&transitions, stop.clone(), timeout)?;
         let weights_service = services::WEIGHTS.open(&node, ns, &self.config)?;
         let weights_sub = weights_service
             .subscriber_builder()
@@ -446,7 +444,7 @@ impl Actor {
         // the current one to a late or restarted actor).
         tracing::info!("waiting for weights");
         while self.version == 0 {
-            if services::stop_requested(&node, &stopping) {
+            if stop.requested() {
                 return self.finish(&mut sender);
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -472,7 +470,7 @@ impl Actor {
         let lockstep = self.config.lockstep.clone();
         let mut vector_steps: u64 = 0;
         'outer: loop {
-            if services::stop_requested(&node, &stopping) {
+            if stop.requested() {
                 break;
             }
             if lockstep.enabled {
@@ -487,7 +485,7 @@ impl Actor {
                 }
                 // Wait for the weights that close this round.
                 loop {
-                    if services::stop_requested(&node, &stopping) {
+                    if stop.requested() {
                         break 'outer;
                     }
                     std::thread::sleep(Duration::from_millis(1));

@@ -18,6 +18,7 @@ use throng_shared::config::Config;
 use throng_shared::network::device;
 use throng_shared::run::Role;
 use throng_shared::services::{self, RunNamespace};
+use throng_shared::stop::Stop;
 use throng_shared::weights;
 use throng_shared::wire::{EvaluationResult, Outcome, WeightsHeader};
 
@@ -105,8 +106,8 @@ pub fn evaluate_weights(
     }
 }
 
-/// The evaluator process: runs until SIGINT/SIGTERM.
-pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
+/// The evaluator process: runs until `stop` is requested.
+pub fn run(config: &Config, ns: &RunNamespace, stop: &Stop) -> Result<()> {
     let node = ns.node(&Role::Evaluator.to_string())?;
     let weights_sub = services::WEIGHTS
         .open(&node, ns, config)?
@@ -123,7 +124,8 @@ pub fn run(config: &Config, ns: &RunNamespace) -> Result<()> {
     let layout = policy.network_mut().layout_id();
     let interval = config.learner.eval_interval.max(1);
     let mut next_eval = interval;
-    while node.wait(Duration::from_millis(100)).is_ok() {
+    while !stop.requested() {
+        std::thread::sleep(Duration::from_millis(100));
         let mut newest = None;
         while let Some(sample) = weights_sub.receive().context("receiving weights")? {
             newest = Some(sample);
