@@ -64,6 +64,9 @@ fn canvas_size(env: &Env) -> (u32, u32) {
     (w, h)
 }
 
+/// A step longer than this (m) is a person replaced by a new one, not a walk.
+const REPLACED_JUMP: f64 = 1.0;
+
 /// Draws the picture of `trace` up to step `until` on `area`.
 fn draw<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -113,6 +116,9 @@ where
     for p in 0..people {
         for k in 1..=steps {
             let (a, b) = (trace.pedestrians[k - 1][p], trace.pedestrians[k][p]);
+            if (b - a).norm() > REPLACED_JUMP {
+                continue; // a person replaced by a new one (the arena's arrivals): no trail between them
+            }
             chart
                 .draw_series(std::iter::once(PathElement::new(
                     vec![(a.x, a.y), (b.x, b.y)],
