@@ -129,6 +129,24 @@ fn entries(dir: &Path, keep: impl Fn(&Path) -> bool) -> Result<Vec<PathBuf>, Car
     Ok(paths)
 }
 
+/// `path`'s last component.
+fn file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// The records (`*.txt`) in `dir`, by file name.
+fn read_records(dir: &Path) -> Result<Vec<(String, Record)>, CardError> {
+    entries(dir, |p| p.extension().is_some_and(|x| x == "txt"))?
+        .iter()
+        .map(|path| {
+            let record = Record::parse(&read_text(path)?, &path.display().to_string())?;
+            Ok((file_name(path), record))
+        })
+        .collect()
+}
+
 /// Every model under `dir` (each folder holding a policy file), by name.
 pub fn read_models(dir: &Path) -> Result<Vec<ShippedModel>, CardError> {
     entries(dir, |p| p.join(POLICY_FILE).is_file())?
@@ -146,26 +164,16 @@ pub fn read_model(folder: &Path) -> Result<ShippedModel, CardError> {
     })?;
     let policy = PolicyFile::read(&folder.join(POLICY_FILE))?;
     let record_dir = folder.join("records");
-    let mut records = Vec::new();
-    if record_dir.is_dir() {
-        for path in entries(&record_dir, |p| p.extension().is_some_and(|x| x == "txt"))? {
-            let origin = path.display().to_string();
-            let record = Record::parse(&read_text(&path)?, &origin)?;
-            let file = path
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            records.push((file, record));
-        }
-    }
+    let records = if record_dir.is_dir() {
+        read_records(&record_dir)?
+    } else {
+        Vec::new()
+    };
     if records.is_empty() {
         return Err(CardError::NoRecord(folder.to_path_buf()));
     }
     Ok(ShippedModel {
-        name: folder
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default(),
+        name: file_name(folder),
         card,
         config_diff: policy.config.differences_from_defaults(),
         records,
@@ -327,13 +335,7 @@ pub fn results_table(rows: &[ResultsRow]) -> String {
 /// policy they evaluated.
 pub fn baseline_rows(dir: &Path, shown: &str) -> Result<Vec<ResultsRow>, CardError> {
     let mut rows: Vec<ResultsRow> = Vec::new();
-    for path in entries(dir, |p| p.extension().is_some_and(|x| x == "txt"))? {
-        let origin = path.display().to_string();
-        let record = Record::parse(&read_text(&path)?, &origin)?;
-        let file = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+    for (file, record) in read_records(dir)? {
         let label = match record.policy.as_str() {
             "sfm" => "Social Force robot (from positions)".to_string(),
             "orca" => "ORCA robot (from positions and velocities)".to_string(),

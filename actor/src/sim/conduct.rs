@@ -236,20 +236,29 @@ mod tests {
         );
     }
 
+    /// One 1 s step of the robot toward `goal` with nobody around.
+    fn alone(c: &mut Conduct, robot: RobotStep, goal: [f64; 2]) {
+        c.step(
+            1.0,
+            robot,
+            Vec2::new(goal[0], goal[1]),
+            0.3,
+            std::iter::empty(),
+            0.3,
+            0.5,
+        );
+    }
+
     #[test]
     fn a_straight_run_at_constant_speed_has_spl_one_and_no_irregularity_or_jerk() {
         // Start at the origin, goal 4 m ahead; 1 m/s from the first 1 s step on.
         let mut c = Conduct::start(4.0);
         for k in 0..4 {
             let x = f64::from(k + 1);
-            c.step(
-                1.0,
+            alone(
+                &mut c,
                 step([x, 0.0], [1.0, 0.0], [4.0 - x + 1.0, 4.0 - x]),
-                Vec2::new(4.0, 0.0),
-                0.3,
-                std::iter::empty(),
-                0.3,
-                0.5,
+                [4.0, 0.0],
             );
         }
         assert_eq!(c.spl(true, 4.0), 1.0);
@@ -270,33 +279,9 @@ mod tests {
     fn sideways_driving_is_irregular_and_waiting_is_stalled() {
         let mut c = Conduct::start(4.0);
         // Driving at right angles to the goal for 2 s, then standing for 1 s.
-        c.step(
-            1.0,
-            step([0.0, 1.0], [0.0, 1.0], [4.0, 4.1]),
-            Vec2::new(4.0, 1.0),
-            0.3,
-            std::iter::empty(),
-            0.3,
-            0.5,
-        );
-        c.step(
-            1.0,
-            step([0.0, 2.0], [0.0, 1.0], [4.1, 4.4]),
-            Vec2::new(4.0, 2.0),
-            0.3,
-            std::iter::empty(),
-            0.3,
-            0.5,
-        );
-        c.step(
-            1.0,
-            step([0.0, 2.0], [0.0, 0.0], [4.4, 4.4]),
-            Vec2::new(4.0, 2.0),
-            0.3,
-            std::iter::empty(),
-            0.3,
-            0.5,
-        );
+        alone(&mut c, step([0.0, 1.0], [0.0, 1.0], [4.0, 4.1]), [4.0, 1.0]);
+        alone(&mut c, step([0.0, 2.0], [0.0, 1.0], [4.1, 4.4]), [4.0, 2.0]);
+        alone(&mut c, step([0.0, 2.0], [0.0, 0.0], [4.4, 4.4]), [4.0, 2.0]);
         assert!((c.irregularity() - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert_eq!(c.stalled_time, 3.0);
     }
