@@ -8,11 +8,13 @@
 # own directory is kept under runs/ as well.
 #
 # Remote actors (deploy/REMOTE.md): every run also gets M actors on another host, joined through
-# the bridge; by default a second iceoryx2 domain of this machine plays that host:
+# the bridge (mutual TLS, with keys made for each run under DIR/keys/, which the other host must
+# see at the same path; --insecure for plain TCP); by default a second iceoryx2 domain of this
+# machine plays that host:
 #
 #   deploy/scaling.sh --actors 1,2 --duration 60 --remote-actors 2
-#   deploy/scaling.sh --actors 1,2 --remote-actors 8 --listen tcp/0.0.0.0:7447 \
-#     --connect tcp/10.0.0.1:7447 --remote-command "ssh host2 /opt/throng/target/release/supervisor"
+#   deploy/scaling.sh --actors 1,2 --remote-actors 8 --listen tls/0.0.0.0:7447 \
+#     --connect tls/10.0.0.1:7447 --remote-command "ssh host2 /opt/throng/target/release/supervisor"
 set -euo pipefail
 
 tool=scaling.sh

@@ -8,6 +8,9 @@
 //!   same domain (shared memory) and once from the other domain through both bridges;
 //! - **weight latency**: the learner host publishes weights of the default network's size
 //!   every 100 ms, and subscribers in both domains note when each version arrives.
+//!
+//! The bridges speak mutual TLS with keys made for the bench, and seal the weights, as a run's
+//! do; `--insecure` measures plain TCP.
 
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -18,6 +21,8 @@ use throng_shared::Stop;
 use throng_shared::config::Config;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::{TRANSITIONS_PER_BATCH, TransitionBatch, WeightsHeader};
+
+use crate::keys;
 
 /// The remote side's domain.
 const DOMAIN: &str = "bench";
@@ -37,6 +42,8 @@ pub struct LinkFigures {
     pub bridged_weights_ms: (f64, f64),
     /// Parameters per weights publication.
     pub weights_values: usize,
+    /// Whether the bridges spoke mutual TLS (and sealed the weights).
+    pub secure: bool,
 }
 
 /// Runs `rounds` rounds of `seconds` per path and figure; prints and returns each round.
@@ -45,6 +52,7 @@ pub fn run(
     seconds: f64,
     rounds: u32,
     weights_values: usize,
+    secure: bool,
 ) -> Result<Vec<LinkFigures>> {
     let run_id = format!("bench-link-{}", std::process::id());
     let main = RunNamespace::new(&run_id)?;
@@ -53,30 +61,70 @@ pub fn run(
         .and_then(|l| l.local_addr())
         .context("choosing a free port on 127.0.0.1")?
         .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut links = Links(vec![
-        spawn_link(&run_id, &["--listen", &endpoint])?,
-        spawn_link(&run_id, &["--connect", &endpoint, "--domain", DOMAIN])?,
-    ]);
-    let figures = measure(config, &main, &remote, seconds, rounds, weights_values);
+    let keys = std::env::temp_dir().join(format!("throng-{run_id}-keys"));
+    let (endpoint, learner_side, actor_side) = if secure {
+        let plan = keys::KeysPlan {
+            run_id: run_id.clone(),
+            learner_actors: 1,
+            actor_hosts: 1,
+            actors_per_host: 1,
+            learner_names: vec!["127.0.0.1".into()],
+        };
+        keys::make(&plan, &keys)?;
+        let dir = |name: &str| keys.join(name).display().to_string();
+        (
+            format!("tls/127.0.0.1:{port}"),
+            vec!["--keys".to_string(), dir(keys::LEARNER)],
+            vec!["--keys".to_string(), dir("actors-0")],
+        )
+    } else {
+        let insecure = vec!["--insecure".to_string()];
+        (format!("tcp/127.0.0.1:{port}"), insecure.clone(), insecure)
+    };
+    let links = [
+        spawn_link(&run_id, &["--listen", &endpoint], &learner_side),
+        spawn_link(
+            &run_id,
+            &["--connect", &endpoint, "--domain", DOMAIN],
+            &actor_side,
+        ),
+    ];
+    let mut links = Links(links.into_iter().collect::<Result<_>>()?);
+    let paths = Paths {
+        main: &main,
+        remote: &remote,
+        secure,
+    };
+    let figures = measure(config, &paths, seconds, rounds, weights_values);
     // However the measurement ended: the bridges stopped, then no file of the bench left.
     let stopped = links.stop();
     drop(links);
     services::remove_run_files_if_last(&main);
     services::remove_run_files_if_last(&remote);
+    if secure {
+        let _ = std::fs::remove_dir_all(&keys);
+    }
     stopped?;
     figures
 }
 
-/// The rounds of [`run`], with the bridges between `main` and `remote` up.
+/// The two hosts' namespaces, joined by the bridges.
+struct Paths<'a> {
+    main: &'a RunNamespace,
+    remote: &'a RunNamespace,
+    /// Whether the bridges speak TLS.
+    secure: bool,
+}
+
+/// The rounds of [`run`], with the bridges between the two hosts up.
 fn measure(
     config: &Config,
-    main: &RunNamespace,
-    remote: &RunNamespace,
+    paths: &Paths,
     seconds: f64,
     rounds: u32,
     weights_values: usize,
 ) -> Result<Vec<LinkFigures>> {
+    let (main, remote) = (paths.main, paths.remote);
     let duration = Duration::from_secs_f64(seconds);
     let mut figures = Vec::new();
     for round in 1..=rounds {
@@ -90,9 +138,11 @@ fn measure(
             local_weights_ms,
             bridged_weights_ms,
             weights_values,
+            secure: paths.secure,
         };
+        let security = if paths.secure { "TLS" } else { "plain TCP" };
         println!(
-            "round {round}: transitions/s local {:.0}, bridged {:.0} ({:.2} of local); weights ({} values) median / p99 local {:.2} / {:.2} ms, bridged {:.2} / {:.2} ms",
+            "round {round} ({security}): transitions/s local {:.0}, bridged {:.0} ({:.2} of local); weights ({} values) median / p99 local {:.2} / {:.2} ms, bridged {:.2} / {:.2} ms",
             f.local_transitions_per_s,
             f.bridged_transitions_per_s,
             f.bridged_transitions_per_s / f.local_transitions_per_s,
@@ -137,7 +187,7 @@ impl Drop for Links {
     }
 }
 
-fn spawn_link(run_id: &str, side: &[&str]) -> Result<Child> {
+fn spawn_link(run_id: &str, side: &[&str], security: &[String]) -> Result<Child> {
     let exe = std::env::current_exe().context("locating the supervisor binary")?;
     Command::new(exe)
         .args([
@@ -150,6 +200,7 @@ fn spawn_link(run_id: &str, side: &[&str]) -> Result<Child> {
             "1",
         ])
         .args(side)
+        .args(security)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .spawn()

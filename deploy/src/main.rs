@@ -4,206 +4,15 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
-use throng_deploy::link::{self, Endpoint};
-use throng_deploy::supervisor::Host;
+use clap::Parser;
+use throng_deploy::cli::{Cli, Command};
+use throng_deploy::keys::{self, HostFile};
+use throng_deploy::link::{self, Endpoint, Security};
+use throng_deploy::supervisor::{Host, LinkEnd};
 use throng_deploy::{link_bench, results, scaling, supervisor};
 use throng_shared::Stop;
-use throng_shared::config::ConfigArgs;
+use throng_shared::run::RunDir;
 use throng_shared::services::RunNamespace;
-
-#[derive(Parser)]
-#[command(
-    name = "supervisor",
-    version,
-    about = "Runs a throng training run: replay server, learner and actors"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Start a run and watch it until Ctrl-C, the duration, or its end.
-    Run {
-        /// Number of actor processes.
-        #[arg(long, default_value_t = 2)]
-        actors: u32,
-        #[command(flatten)]
-        config: ConfigArgs,
-        /// Stop after this many seconds (default: run until Ctrl-C).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// The run's id (default: algorithm_scenario_seed_time).
-        #[arg(long)]
-        run_id: Option<String>,
-        /// Reproducible lockstep rounds (see [lockstep] in the configuration).
-        #[arg(long)]
-        lockstep: bool,
-        /// Where the actor, learner and replay-server binaries are (default: beside this one).
-        #[arg(long)]
-        bin_dir: Option<PathBuf>,
-        /// Actors on other hosts (each host runs `supervisor actors`); they are numbered after
-        /// this host's, from --actors on. Needs --listen.
-        #[arg(long, default_value_t = 0)]
-        remote_actors: u32,
-        /// The Zenoh endpoint at which the hosts of remote actors connect, e.g. tcp/0.0.0.0:7447.
-        #[arg(long)]
-        listen: Option<String>,
-    },
-    /// On a host that runs only actors: join run --run-id on the learner's host (started with
-    /// `supervisor run --remote-actors N --listen ENDPOINT`) through the Zenoh bridge, run
-    /// actors --first-actor.. here, restart them when they crash, and stop on Ctrl-C, at the
-    /// duration, or when the learner's host has been silent for 30 s. Give it the same
-    /// configuration and seed as the learner's host.
-    Actors {
-        /// The run's id on the learner's host.
-        #[arg(long)]
-        run_id: String,
-        #[command(flatten)]
-        config: ConfigArgs,
-        /// The learner host's Zenoh endpoint (its --listen), e.g. tcp/10.0.0.1:7447.
-        #[arg(long)]
-        connect: String,
-        /// Actor processes on this host.
-        #[arg(long, default_value_t = 1)]
-        actors: u32,
-        /// The id of this host's first actor: the learner's host has 0..its --actors, and no two
-        /// hosts may share an id.
-        #[arg(long)]
-        first_actor: u32,
-        /// The run's actors on every host (the exploration ladder spans them all; default:
-        /// --first-actor + --actors).
-        #[arg(long)]
-        all_actors: Option<u32>,
-        /// This host's iceoryx2 domain: its own shared-memory files and records, so that two
-        /// hosts' worth of processes can share one machine (as the tests do).
-        #[arg(long, default_value = "actors")]
-        domain: String,
-        /// Stop after this many seconds (default: run until Ctrl-C or the learner host ends).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Where the actor binary is (default: beside this one).
-        #[arg(long)]
-        bin_dir: Option<PathBuf>,
-    },
-    /// The bridge process a supervisor starts for a run with remote actors (not run by hand).
-    #[command(hide = true)]
-    Link {
-        #[arg(long)]
-        run_id: String,
-        #[command(flatten)]
-        config: ConfigArgs,
-        #[arg(long, conflicts_with = "connect", required_unless_present = "connect")]
-        listen: Option<String>,
-        #[arg(long)]
-        connect: Option<String>,
-        /// The remote actors' ids: --first-actor..--first-actor + --actors.
-        #[arg(long)]
-        first_actor: u32,
-        #[arg(long)]
-        actors: u32,
-        #[arg(long)]
-        domain: Option<String>,
-    },
-    /// Run the scaling experiment: one timed run per actor count, then a CSV and a PNG.
-    Scaling {
-        /// Actor counts to try.
-        #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
-        actors: Vec<u32>,
-        /// Seconds per run.
-        #[arg(long, default_value_t = 60.0)]
-        duration: f64,
-        #[command(flatten)]
-        config: ConfigArgs,
-        /// Where scaling.csv and scaling.png go (default: <runs_dir>/scaling-<time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Where the actor, learner and replay-server binaries are (default: beside this one).
-        #[arg(long)]
-        bin_dir: Option<PathBuf>,
-        /// Actors on another host added to every run (numbered after this host's), joined
-        /// through the bridge at --listen.
-        #[arg(long, default_value_t = 0)]
-        remote_actors: u32,
-        /// The Zenoh endpoint the bridge listens at.
-        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-        listen: String,
-        /// The endpoint the actor host connects to (default: --listen).
-        #[arg(long)]
-        connect: Option<String>,
-        /// How to run `supervisor` on the actor host, e.g. "ssh host2
-        /// /opt/throng/target/release/supervisor" (default: this machine's, in an iceoryx2
-        /// domain of its own, as a second host would be).
-        #[arg(long)]
-        remote_command: Option<String>,
-    },
-    /// Reproduce RESULTS.md's table: train each recipe on each seed (runs
-    /// results-<recipe>-s<seed>, skipped when already trained), evaluate them and the Social
-    /// Force and ORCA robots in the hallway (people who see the robot, and who do not) and in
-    /// the CrowdNav protocol, and rewrite the table and figures between RESULTS.md's markers.
-    Results {
-        /// Recipes to train: each the name of a configuration <name>.toml in --recipe-dir
-        /// (td3, ddpg, dqn-crowdnav, td3-crowdnav), laid over the embedded defaults, or an
-        /// algorithm trained on the defaults (dqn).
-        #[arg(long, value_delimiter = ',', default_value = "dqn,td3")]
-        recipes: Vec<String>,
-        /// Training seeds.
-        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
-        seeds: Vec<u64>,
-        /// Seconds of training per run.
-        #[arg(long, default_value_t = 1800.0)]
-        duration: f64,
-        /// Actor processes per run.
-        #[arg(long, default_value_t = 2)]
-        actors: u32,
-        /// Episodes per hallway evaluation (the CrowdNav protocol runs its 500).
-        #[arg(long, default_value_t = 200)]
-        episodes: usize,
-        /// Evaluation seed: the test cases.
-        #[arg(long, default_value_t = 1000)]
-        eval_seed: u64,
-        /// Where the recipes' <name>.toml are.
-        #[arg(long, default_value = "deploy/configs")]
-        recipe_dir: PathBuf,
-        /// Override one key of every recipe (repeatable): `--set learner.batch_parts=2`.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-        /// The file whose generated block is rewritten.
-        #[arg(long, default_value = "RESULTS.md")]
-        out: PathBuf,
-        /// Where the learning-curve figures go.
-        #[arg(long, default_value = "docs/results")]
-        figures: PathBuf,
-        /// Where the actor, learner and replay-server binaries are (default: beside this one).
-        #[arg(long)]
-        bin_dir: Option<PathBuf>,
-    },
-    /// Measure the bridge between hosts on this machine: transitions/s and weight delivery
-    /// through two bridge processes over 127.0.0.1, against local shared memory, alternating.
-    BenchLink {
-        /// Seconds per path and figure.
-        #[arg(long, default_value_t = 5.0)]
-        seconds: f64,
-        /// Rounds (each measures both paths).
-        #[arg(long, default_value_t = 2)]
-        rounds: u32,
-        /// Parameters per weights publication (default: the default DQN's 365,490).
-        #[arg(long, default_value_t = 365_490)]
-        values: usize,
-        /// Print the figures as JSON (one object per round).
-        #[arg(long)]
-        json: bool,
-    },
-    /// Plot a scaling experiment's CSV again.
-    ScalingPlot {
-        /// The CSV.
-        csv: PathBuf,
-        /// The PNG to write.
-        png: PathBuf,
-    },
-}
 
 /// The process's stop, for the commands that run until SIGINT/SIGTERM: the first signal asks
 /// for an orderly stop, a second forces one.
@@ -233,6 +42,7 @@ fn run(cli: Cli) -> Result<i32> {
             bin_dir,
             remote_actors,
             listen,
+            link,
         } => {
             let mut config = config.load()?;
             if lockstep {
@@ -242,8 +52,38 @@ fn run(cli: Cli) -> Result<i32> {
             if actors == 0 {
                 anyhow::bail!("--actors must be at least 1");
             }
+            let listen = listen
+                .map(|endpoint| {
+                    link.security()
+                        .map(|security| LinkEnd { endpoint, security })
+                })
+                .transpose()?;
+            // With keys, the run and its actor hosts are the keys'.
+            let (keys_run, keys_remote) = match listen.as_ref().map(|l| &l.security) {
+                Some(Security::Tls(keys)) => match &keys.host {
+                    HostFile::Learner {
+                        run_id,
+                        actor_hosts,
+                    } => (
+                        Some(run_id.clone()),
+                        Some(actor_hosts.iter().map(|h| h.actors).sum::<u32>()),
+                    ),
+                    HostFile::Actors { .. } => {
+                        anyhow::bail!("--keys: an actor host's keys, not the learner host's")
+                    }
+                },
+                _ => (None, None),
+            };
+            let remote_actors = match (remote_actors, keys_remote) {
+                (Some(n), Some(k)) if n != k => {
+                    anyhow::bail!("--remote-actors {n}, but the keys are for {k} remote actors")
+                }
+                (n, k) => n.or(k).unwrap_or(0),
+            };
             let launch = supervisor::Launch {
-                run_id: run_id.unwrap_or_else(|| supervisor::default_run_id(&config)),
+                run_id: run_id
+                    .or(keys_run)
+                    .unwrap_or_else(|| supervisor::default_run_id(&config)),
                 config,
                 actors,
                 host: Host::Main {
@@ -260,6 +100,7 @@ fn run(cli: Cli) -> Result<i32> {
             run_id,
             config,
             connect,
+            link,
             actors,
             first_actor,
             all_actors,
@@ -268,6 +109,32 @@ fn run(cli: Cli) -> Result<i32> {
             bin_dir,
         } => {
             let config = config.load()?;
+            let security = link.security()?;
+            // With keys, what is not given is the keys' (and what is given is checked against
+            // them when the run starts).
+            let (run_id, first_actor, actors, all_actors) = match &security {
+                Security::Tls(keys) => match &keys.host {
+                    HostFile::Actors {
+                        run_id: r,
+                        host,
+                        all_actors: all,
+                    } => (
+                        run_id.unwrap_or_else(|| r.clone()),
+                        first_actor.unwrap_or(host.first_actor),
+                        actors.unwrap_or(host.actors),
+                        all_actors.or(Some(*all)),
+                    ),
+                    HostFile::Learner { .. } => {
+                        anyhow::bail!("--keys: the learner host's keys, not an actor host's")
+                    }
+                },
+                Security::Insecure => (
+                    run_id.context("--run-id is needed (without --keys)")?,
+                    first_actor.context("--first-actor is needed (without --keys)")?,
+                    actors.unwrap_or(1),
+                    all_actors,
+                ),
+            };
             let launch = supervisor::Launch {
                 run_id,
                 config,
@@ -275,7 +142,10 @@ fn run(cli: Cli) -> Result<i32> {
                 host: Host::Actors {
                     first: first_actor,
                     all: all_actors.unwrap_or(first_actor + actors),
-                    connect,
+                    connect: LinkEnd {
+                        endpoint: connect,
+                        security,
+                    },
                     domain,
                 },
                 duration: duration.map(Duration::from_secs_f64),
@@ -289,6 +159,7 @@ fn run(cli: Cli) -> Result<i32> {
             config,
             listen,
             connect,
+            link,
             first_actor,
             actors,
             domain,
@@ -299,17 +170,46 @@ fn run(cli: Cli) -> Result<i32> {
                 (None, Some(e)) => Endpoint::Connect(e),
                 (None, None) => anyhow::bail!("--listen or --connect is needed"),
             };
+            let security = link.security()?;
             let ns = RunNamespace::in_domain(&run_id, domain.as_deref())?;
+            let run_dir = RunDir::new(&config.run.runs_dir, &run_id);
             let stop = process_stop()?;
             let result = link::run(
                 &ns,
                 &config,
                 &endpoint,
+                &security,
                 first_actor..first_actor + actors,
+                &run_dir,
                 &stop,
             );
             throng_shared::services::remove_run_files_if_last(&ns);
             result?;
+            Ok(0)
+        }
+        Command::Keys {
+            run_id,
+            actor_hosts,
+            actors_per_host,
+            learner_actors,
+            learner_names,
+            out,
+        } => {
+            let plan = keys::KeysPlan {
+                run_id: run_id.clone(),
+                learner_actors,
+                actor_hosts,
+                actors_per_host,
+                learner_names,
+            };
+            let out = out.unwrap_or_else(|| PathBuf::from("keys").join(&run_id));
+            for dir in keys::make(&plan, &out)? {
+                println!("wrote {}", dir.display());
+            }
+            println!(
+                "give each host its own directory (--keys); the learner host's holds the weights \
+                 signing key and must not leave it"
+            );
             Ok(0)
         }
         Command::Scaling {
@@ -320,6 +220,7 @@ fn run(cli: Cli) -> Result<i32> {
             bin_dir,
             remote_actors,
             listen,
+            insecure,
             connect,
             remote_command,
         } => {
@@ -337,6 +238,7 @@ fn run(cli: Cli) -> Result<i32> {
                 command: remote_command
                     .map(|c| c.split_whitespace().map(str::to_string).collect())
                     .unwrap_or_default(),
+                secure: !insecure,
             });
             let base = supervisor::Launch {
                 run_id: prefix.clone(),
@@ -344,7 +246,11 @@ fn run(cli: Cli) -> Result<i32> {
                 actors: 1,
                 host: Host::Main {
                     remote_actors,
-                    listen: (remote_actors > 0).then_some(listen),
+                    // With keys, each run's are made when it starts (they are bound to its id).
+                    listen: (remote_actors > 0).then_some(LinkEnd {
+                        endpoint: listen,
+                        security: Security::Insecure,
+                    }),
                 },
                 duration: None,
                 bin_dir: resolve_bin_dir(bin_dir)?,
@@ -400,9 +306,10 @@ fn run(cli: Cli) -> Result<i32> {
             rounds,
             values,
             json,
+            insecure,
         } => {
             let config = throng_shared::config::Config::load(None, &[])?;
-            let figures = link_bench::run(&config, seconds, rounds, values)?;
+            let figures = link_bench::run(&config, seconds, rounds, values, !insecure)?;
             if json {
                 println!("{}", serde_json::to_string(&figures)?);
             }

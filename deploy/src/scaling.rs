@@ -11,7 +11,9 @@ use anyhow::{Context, Result, bail};
 use throng_shared::Stop;
 use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role, RunDir};
 
-use crate::supervisor::{self, Launch};
+use crate::keys;
+use crate::link::Security;
+use crate::supervisor::{self, Host, Launch};
 
 /// CSV header of [`Row`]s, plus the machine's core count.
 const HEADER: &str = "actors,env_steps_per_s,ingested_per_s,updates_per_s,cores";
@@ -27,6 +29,9 @@ pub struct RemoteActors {
     /// a runs directory of its own. The experiment's configuration is passed as `--config`, a
     /// file in the output directory, which the actor host must see at the same path.
     pub command: Vec<String>,
+    /// Whether the link speaks mutual TLS: each run's keys are made under `<out>/keys/<run-id>/`
+    /// (the actor host reads its directory there, at the same path). False: plain TCP.
+    pub secure: bool,
 }
 
 /// Runs `base` for `duration` once per entry of `actor_counts` (run ids `<prefix>-a<N>`) and
@@ -49,19 +54,23 @@ pub fn experiment(
     let csv = out.join("scaling.csv");
     let mut text = format!("{HEADER}\n");
     for &actors in actor_counts {
-        let launch = Launch {
+        let mut launch = Launch {
             run_id: format!("{prefix}-a{actors}"),
             actors,
             duration: Some(duration),
             ..base.clone()
         };
         let remote_count = launch.all_actors() - actors;
+        let actor_keys = match remote {
+            Some(r) if r.secure => Some(make_run_keys(&mut launch, r, out)?),
+            _ => None,
+        };
         eprintln!(
             "scaling: {actors} actor(s) here and {remote_count} remote for {} s",
             duration.as_secs()
         );
         let actor_host = remote
-            .map(|r| start_actor_host(&launch, r, &config_file, duration))
+            .map(|r| start_actor_host(&launch, r, actor_keys.as_deref(), &config_file, duration))
             .transpose()?;
         let outcome = supervisor::run(&launch, stop);
         if let Some(mut host) = actor_host {
@@ -96,10 +105,36 @@ pub fn experiment(
     plot(&csv, &out.join("scaling.png"))
 }
 
-/// Starts the actor host of `launch`'s remote actors for `duration`.
+/// Makes the keys of `launch`'s run under `<out>/keys/<run-id>/` for one actor host reached at
+/// `remote.connect`, and gives the learner host's to `launch`; returns the actor host's.
+fn make_run_keys(launch: &mut Launch, remote: &RemoteActors, out: &Path) -> Result<PathBuf> {
+    let address = remote.connect.split_once('/').map_or("", |(_, a)| a);
+    let host = address.rsplit_once(':').map_or(address, |(h, _)| h);
+    let plan = keys::KeysPlan {
+        run_id: launch.run_id.clone(),
+        learner_actors: launch.actors,
+        actor_hosts: 1,
+        actors_per_host: launch.all_actors() - launch.actors,
+        learner_names: vec![host.trim_matches(['[', ']']).to_string()],
+    };
+    let dir = out.join("keys").join(&launch.run_id);
+    keys::make(&plan, &dir)?;
+    if let Host::Main {
+        listen: Some(listen),
+        ..
+    } = &mut launch.host
+    {
+        listen.security = Security::Tls(keys::HostKeys::load(&dir.join(keys::LEARNER))?);
+    }
+    Ok(dir.join("actors-0"))
+}
+
+/// Starts the actor host of `launch`'s remote actors for `duration`, with its keys when the
+/// link is secure.
 fn start_actor_host(
     launch: &Launch,
     remote: &RemoteActors,
+    keys: Option<&Path>,
     config_file: &Path,
     duration: Duration,
 ) -> Result<std::process::Child> {
@@ -128,6 +163,10 @@ fn start_actor_host(
         ]
         .map(str::to_string),
     );
+    match keys {
+        Some(dir) => args.extend(["--keys".into(), dir.display().to_string()]),
+        None => args.push("--insecure".into()),
+    }
     if remote.command.is_empty() {
         let runs = launch
             .config

@@ -12,47 +12,56 @@
 //! A run may span hosts ([`Host`]): the learner's host runs everything above plus the bridge
 //! ([`crate::link`]) that accepts the hosts of remote actors; a host of actors only runs its
 //! actors and a bridge to the learner's host, restarts its own actors, and ends when the
-//! learner's host has been silent for [`ORPHANED_AFTER`]. Lockstep needs every actor on one
+//! learner's host has been silent for `[services] link_silence`. Lockstep needs every actor on one
 //! host and is refused otherwise.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use iceoryx2::node::NodeView as _;
 use iceoryx2::prelude::*;
 use throng_shared::Stop;
 use throng_shared::config::Config;
-use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Report, Role, RunDir};
+use throng_shared::run::{
+    ActorReport, LearnerReport, LinkReport, ReplayReport, Report, Role, RunDir,
+};
 use throng_shared::services::{self, Ipc, RunNamespace};
 
-use crate::link::Endpoint;
+use crate::link::{Endpoint, Security};
 use crate::process::{Check, Process};
 use crate::status::Status;
 
-/// A host of actors only stops when the learner's status has not arrived for this long.
-pub const ORPHANED_AFTER: Duration = Duration::from_secs(30);
+/// One end of the link between hosts: its Zenoh endpoint and who may join it.
+#[derive(Debug, Clone)]
+pub struct LinkEnd {
+    /// `tls/HOST:PORT`, or `tcp/HOST:PORT` when insecure.
+    pub endpoint: String,
+    /// The run's keys of this host, or plain TCP.
+    pub security: Security,
+}
 
 /// Which part of a run this supervisor runs.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub enum Host {
     /// The learner's host: replay server, learner, evaluator and actors `0..actors`; with
-    /// `remote_actors`, also the bridge accepting their hosts at the Zenoh endpoint `listen`
-    /// (they are actors `actors..actors + remote_actors`).
+    /// `remote_actors`, also the bridge accepting their hosts at `listen` (they are actors
+    /// `actors..actors + remote_actors`).
     Main {
         /// Actors on other hosts.
         remote_actors: u32,
-        /// The Zenoh endpoint the bridge listens at.
-        listen: Option<String>,
+        /// Where the bridge listens.
+        listen: Option<LinkEnd>,
     },
     /// A host of actors only: actors `first..first + actors` of the run's `all`, in the iceoryx2
-    /// domain `domain`, joined to the learner's host at the Zenoh endpoint `connect`.
+    /// domain `domain`, joined to the learner's host at `connect`.
     Actors {
         /// The first actor's id.
         first: u32,
         /// Actors of the run on every host.
         all: u32,
-        /// The learner host's endpoint.
-        connect: String,
+        /// The learner host's end of the link.
+        connect: LinkEnd,
         /// This host's domain name.
         domain: String,
     },
@@ -134,22 +143,42 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     )
 }
 
-/// Refuses to start a run whose id is in use by live processes.
+/// Refuses to start a run whose id is in use by live processes: nodes of the run whose
+/// iceoryx2 monitor says alive and whose process exists (a node's monitor can still read alive
+/// for a moment after its process was killed).
 fn check_not_running(ns: &RunNamespace) -> Result<()> {
-    let mut alive = 0;
+    let mut alive = Vec::new();
     let _ = Node::<Ipc>::list(ns.iceoryx_config(), |state| {
-        if let NodeState::Alive(_) = state {
-            alive += 1;
+        if let NodeState::Alive(view) = state {
+            alive.push(view.id().pid::<Ipc>().map(|p| p.value()).ok());
         }
         CallbackProgression::Continue
     });
-    if alive > 0 {
+    let running: Vec<String> = alive
+        .into_iter()
+        .filter(|pid| pid.is_none_or(process_runs))
+        .map(|pid| pid.map_or("?".into(), |p| p.to_string()))
+        .collect();
+    if !running.is_empty() {
         bail!(
-            "run `{}` is already running ({alive} live process(es) in its namespace): choose another --run-id",
-            ns.run_id()
+            "run `{}` is already running (live processes in its namespace: {}): choose another --run-id",
+            ns.run_id(),
+            running.join(", ")
         );
     }
     Ok(())
+}
+
+/// Whether process `pid` exists and has not exited, by /proc (a killed process nobody has
+/// reaped yet is a zombie: it exists, but runs no more).
+fn process_runs(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the command's closing parenthesis.
+        Ok(stat) => stat
+            .rsplit_once(") ")
+            .is_some_and(|(_, rest)| !rest.starts_with('Z') && !rest.starts_with('X')),
+        Err(_) => false,
+    }
 }
 
 impl Launch {
@@ -170,19 +199,22 @@ impl Launch {
     }
 
     /// The bridge's endpoint and the remote actors it carries, if this host has a bridge.
-    fn bridge(&self) -> Option<(Endpoint, std::ops::Range<u32>)> {
+    fn bridge(&self) -> Option<(Endpoint, &Security, std::ops::Range<u32>)> {
         match &self.host {
             Host::Main {
                 remote_actors,
                 listen: Some(listen),
             } if *remote_actors > 0 => Some((
-                Endpoint::Listen(listen.clone()),
+                Endpoint::Listen(listen.endpoint.clone()),
+                &listen.security,
                 self.actors..self.actors + remote_actors,
             )),
             Host::Main { .. } => None,
-            Host::Actors { connect, .. } => {
-                Some((Endpoint::Connect(connect.clone()), self.actor_ids()))
-            }
+            Host::Actors { connect, .. } => Some((
+                Endpoint::Connect(connect.endpoint.clone()),
+                &connect.security,
+                self.actor_ids(),
+            )),
         }
     }
 
@@ -214,8 +246,23 @@ impl Launch {
                         "--remote-actors and --listen go together: remote actors reach this host through the bridge at --listen"
                     );
                 }
+                if let Some(LinkEnd {
+                    security: Security::Tls(keys),
+                    ..
+                }) = listen
+                {
+                    keys.check(&self.run_id, true, self.actors..self.all_actors())?;
+                }
             }
-            Host::Actors { first, all, .. } => {
+            Host::Actors {
+                first,
+                all,
+                connect,
+                ..
+            } => {
+                if let Security::Tls(keys) = &connect.security {
+                    keys.check(&self.run_id, false, self.actor_ids())?;
+                }
                 if first + self.actors > *all {
                     bail!(
                         "actors {first}..{} are not among the run's {all} (--all-actors)",
@@ -223,6 +270,9 @@ impl Launch {
                     );
                 }
             }
+        }
+        if let Some((endpoint, security, _)) = self.bridge() {
+            endpoint.check_scheme(security)?;
         }
         if self.config.lockstep.enabled && self.bridge().is_some() {
             bail!(
@@ -334,18 +384,20 @@ pub fn run(launch: &Launch, stop: &Stop) -> Result<Outcome> {
             break;
         }
         status.poll()?;
+        let silence = Duration::from_secs_f64(launch.config.services.link_silence);
         if matches!(launch.host, Host::Actors { .. })
-            && status
-                .learner_heard
-                .is_some_and(|t| t.elapsed() >= ORPHANED_AFTER)
+            && status.learner_heard.is_some_and(|t| t.elapsed() >= silence)
         {
             tracing::warn!(
-                "nothing heard from the learner's host for {} s: it is gone, stopping this host's actors",
-                ORPHANED_AFTER.as_secs()
+                "nothing heard from the learner's host for {:.0} s: it is gone, stopping this host's actors",
+                silence.as_secs_f64()
             );
             break;
         }
-        let line = status.line(started.elapsed(), restarts);
+        let mut line = status.line(started.elapsed(), restarts);
+        if let Some((_, Security::Insecure, _)) = launch.bridge() {
+            line.push_str(" | link INSECURE (plain TCP)");
+        }
         if interactive {
             bar.set_message(line);
             bar.tick();
@@ -439,13 +491,17 @@ fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Resu
             log(&Role::Evaluator),
         ));
     }
-    if let Some((endpoint, actors)) = launch.bridge() {
+    if let Some((endpoint, security, actors)) = launch.bridge() {
         let mut args = vec!["link".to_string()];
         args.extend(common);
         let (side, at) = match endpoint {
             Endpoint::Listen(e) => ("--listen", e),
             Endpoint::Connect(e) => ("--connect", e),
         };
+        match security {
+            Security::Tls(keys) => args.extend(["--keys".into(), keys.dir.display().to_string()]),
+            Security::Insecure => args.push("--insecure".into()),
+        }
         args.extend([
             side.to_string(),
             at,
@@ -552,6 +608,15 @@ fn print_summary(
         launch.run_id,
         elapsed.as_secs_f64()
     );
+    if let Some((_, security, _)) = launch.bridge() {
+        let refused = read::<LinkReport>(run_dir, Role::Link).map_or(String::new(), |r| {
+            format!(
+                "; {} messages carried, refused: {} for others' actor ids, {} forged and {} replayed weights, {} malformed",
+                r.delivered, r.foreign_actor_ids, r.forged_weights, r.stale_weights, r.malformed
+            )
+        });
+        println!("  link: {}{refused}", security.describe());
+    }
     let actors: Vec<ActorReport> = launch
         .actor_ids()
         .filter_map(|i| read(run_dir, Role::Actor(i)))
@@ -630,9 +695,13 @@ mod tests {
 
     #[test]
     fn what_cannot_work_across_hosts_is_refused_with_a_reason() -> Result<()> {
+        let end = |endpoint: &str| LinkEnd {
+            endpoint: endpoint.into(),
+            security: Security::Insecure,
+        };
         let remote = |listen: Option<&str>| Host::Main {
             remote_actors: 2,
-            listen: listen.map(str::to_string),
+            listen: listen.map(end),
         };
         let message = |l: Launch| l.check().err().map(|e| e.to_string()).unwrap_or_default();
         assert!(message(launch(remote(None), false)?).contains("--listen"));
@@ -641,7 +710,7 @@ mod tests {
         let actors = |first: u32, all: u32| Host::Actors {
             first,
             all,
-            connect: "tcp/127.0.0.1:7447".into(),
+            connect: end("tcp/127.0.0.1:7447"),
             domain: "actors".into(),
         };
         assert!(message(launch(actors(3, 4), false)?).contains("not among"));

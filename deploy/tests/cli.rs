@@ -27,6 +27,7 @@ fn zero_or_too_many_actors_is_refused() {
         "10",
         "--listen",
         "tcp/127.0.0.1:1",
+        "--insecure",
     ];
     let (ok, stderr) = supervisor(&[&args[..], &["--run-id", "cli-many"]].concat());
     assert!(!ok);
@@ -70,4 +71,67 @@ fn a_malformed_scaling_csv_is_refused_with_its_line() {
     assert!(stderr.contains("scaling.csv:2: column 4"), "{stderr}");
     assert!(!png.exists());
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_link_is_refused_without_keys_or_an_explicit_insecure() {
+    let run = ["run", "--remote-actors", "1", "--run-id", "cli-link"];
+    let (ok, stderr) = supervisor(&[&run[..], &["--listen", "tcp/127.0.0.1:1"]].concat());
+    assert!(!ok);
+    assert!(
+        stderr.contains("--keys DIR") && stderr.contains("--insecure"),
+        "{stderr}"
+    );
+    let (ok, stderr) =
+        supervisor(&[&run[..], &["--listen", "tls/127.0.0.1:1", "--insecure"]].concat());
+    assert!(!ok);
+    assert!(stderr.contains("a tls/ endpoint needs --keys"), "{stderr}");
+
+    let dir = std::env::temp_dir().join(format!("throng-cli-keys-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.to_str().unwrap();
+    let (ok, stderr) = supervisor(&["keys", "--run-id", "cli-keys", "--out", out]);
+    assert!(ok, "{stderr}");
+    let (ok, stderr) = supervisor(&["keys", "--run-id", "cli-keys", "--out", out]);
+    assert!(!ok && stderr.contains("never overwritten"), "{stderr}");
+    let learner = dir.join("learner");
+    let learner = learner.to_str().unwrap();
+    // Keys of another run, keys over plain TCP, another host's keys.
+    let (ok, stderr) = supervisor(&[
+        "run",
+        "--run-id",
+        "cli-link",
+        "--listen",
+        "tls/127.0.0.1:1",
+        "--keys",
+        learner,
+    ]);
+    assert!(
+        !ok && stderr.contains("run cli-keys's, not run cli-link's"),
+        "{stderr}"
+    );
+    let keyed = [
+        "run",
+        "--run-id",
+        "cli-keys",
+        "--listen",
+        "tcp/127.0.0.1:1",
+        "--keys",
+        learner,
+    ];
+    let (ok, stderr) = supervisor(&keyed);
+    assert!(
+        !ok && stderr.contains("write tls/ instead of tcp/"),
+        "{stderr}"
+    );
+    let actor_keys = dir.join("actors-0");
+    let (ok, stderr) = supervisor(&[
+        "run",
+        "--listen",
+        "tls/127.0.0.1:1",
+        "--keys",
+        actor_keys.to_str().unwrap(),
+    ]);
+    assert!(!ok && stderr.contains("an actor host's keys"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

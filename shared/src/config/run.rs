@@ -148,6 +148,7 @@ pub struct ServicesConfig {
     pub transitions_buffer: usize,
     pub max_actors: usize,
     pub send_timeout: f64,
+    pub link_silence: f64,
 }
 
 impl ServicesConfig {
@@ -156,5 +157,6 @@ impl ServicesConfig {
         c.at_least_one("transitions_buffer", self.transitions_buffer as u64);
         c.at_least_one("max_actors", self.max_actors as u64);
         c.positive("send_timeout", self.send_timeout);
+        c.positive("link_silence", self.link_silence);
     }
 }

@@ -24,7 +24,7 @@ pub use metrics::{
     read_metrics,
 };
 pub use report::{
-    ActorReport, EvalSummary, LearnerReport, ReplayReport, Report, Role, RunFileError,
+    ActorReport, EvalSummary, LearnerReport, LinkReport, ReplayReport, Report, Role, RunFileError,
 };
 
 /// A run's directory.

@@ -96,7 +96,26 @@ pub struct LearnerReport {
     pub resumed_from: u64,
 }
 
+/// What a bridge between hosts reports at exit (`reports/link.json`): what it published here
+/// from the other host, and what it refused.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LinkReport {
+    /// Whether the link spoke mutual TLS with the run's keys (false: plain TCP, `--insecure`).
+    pub secure: bool,
+    /// Messages published into this host's services.
+    pub delivered: u64,
+    /// Messages of the wrong size.
+    pub malformed: u64,
+    /// Learner host: batches an actor host sent for actor ids that are not its own.
+    pub foreign_actor_ids: u64,
+    /// Actor host: weights whose signature did not verify.
+    pub forged_weights: u64,
+    /// Actor host: weights sealed before weights already taken (replays).
+    pub stale_weights: u64,
+}
+
 impl Report for ActorReport {}
+impl Report for LinkReport {}
 impl Report for LearnerReport {}
 impl Report for ReplayReport {}
 impl Report for EvalSummary {}
