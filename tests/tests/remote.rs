@@ -257,6 +257,11 @@ fn remote_actors_deliver_every_transition_and_uninvited_peers_are_refused() {
         (0, 0)
     );
     assert!(actor_link.delivered > 0 && learner_link.delivered > 0);
+    assert_no_files_left(&main);
+}
+
+/// Neither host left shared memory behind (the actor host's domain is `actors`).
+fn assert_no_files_left(main: &TestRun) {
     let domain = RunNamespace::in_domain(&main.run_id, Some("actors")).expect("a usable id");
     assert!(
         services::shm_files(&domain).is_empty(),
@@ -480,12 +485,7 @@ fn the_run_goes_on_through_a_cut_connection_a_killed_bridge_and_a_killed_actor_h
         "{at_kill} transitions lost at the end of killed processes\n{}",
         learner.log_text()
     );
-    let domain = RunNamespace::in_domain(&main.run_id, Some("actors")).expect("a usable id");
-    assert!(
-        services::shm_files(&domain).is_empty(),
-        "the actor host left files"
-    );
-    assert!(main.shm_files().is_empty(), "the learner host left files");
+    assert_no_files_left(&main);
 }
 
 /// A Zenoh session that joins at `endpoint` as an actor host would: with `keys` (one host's
