@@ -5,7 +5,9 @@
 //! - **transitions/s**: a publisher sends full transition batches as fast as the path takes
 //!   them (lossless, with back-pressure), and a subscriber in the learner host's domain reads
 //!   each batch as it arrives (its sequence and every transition's reward), once from the
-//!   same domain (shared memory) and once from the other domain through both bridges;
+//!   same domain (shared memory) and once from the other domain through both bridges, while
+//!   the learner host publishes weights every 100 ms, as a run's learner does (so that the
+//!   link carries traffic both ways, and a missing batch fails the bench);
 //! - **weight latency**: the learner host publishes weights of the default network's size
 //!   every 100 ms, and subscribers in both domains note when each version arrives.
 //!
@@ -128,8 +130,8 @@ fn measure(
     let duration = Duration::from_secs_f64(seconds);
     let mut figures = Vec::new();
     for round in 1..=rounds {
-        let local = transitions_per_s(config, main, main, duration, 2 * u64::from(round))?;
-        let bridged = transitions_per_s(config, remote, main, duration, 2 * u64::from(round) + 1)?;
+        let local = transitions_per_s(config, paths, false, duration, round, weights_values)?;
+        let bridged = transitions_per_s(config, paths, true, duration, round, weights_values)?;
         let (local_weights_ms, bridged_weights_ms) =
             weights_latency(config, main, remote, duration, weights_values, round)?;
         let f = LinkFigures {
@@ -207,22 +209,23 @@ fn spawn_link(run_id: &str, side: &[&str], security: &[String]) -> Result<Child>
         .context("starting a bridge process")
 }
 
-/// Full batches per second from a publisher in `from` to a reader in `to`, over `duration`
-/// from the first arrival; × [`TRANSITIONS_PER_BATCH`]. Batches of an earlier measurement
-/// (another `incarnation`) still under way are skipped.
+/// Full batches per second from a publisher to a reader in the learner host's domain, over
+/// `duration` from the first arrival; × [`TRANSITIONS_PER_BATCH`]. The publisher is in the other
+/// domain when `bridged`, and the learner host publishes weights of `weights_values` meanwhile.
+/// Batches of an earlier measurement (another incarnation) still under way are skipped.
 fn transitions_per_s(
     config: &Config,
-    from: &RunNamespace,
-    to: &RunNamespace,
+    paths: &Paths,
+    bridged: bool,
     duration: Duration,
-    incarnation: u64,
+    round: u32,
+    weights_values: usize,
 ) -> Result<f64> {
+    let to = paths.main;
+    let from = if bridged { paths.remote } else { paths.main };
+    let incarnation = 2 * u64::from(round) + u64::from(bridged);
     // Actor 1 is the one both bridges carry; actor 0 stays on its host.
-    let actor = if from.file_prefix() == to.file_prefix() {
-        0
-    } else {
-        1
-    };
+    let actor = u32::from(bridged);
     let node = to.node("bench-reader")?;
     let subscriber = services::open_transitions(&node, to, config, actor)?
         .subscriber_builder()
@@ -232,6 +235,21 @@ fn transitions_per_s(
     let sender = {
         let (from, config, stopping) = (from.clone(), config.clone(), stopping.clone());
         std::thread::spawn(move || send_batches(&from, &config, actor, incarnation, stopping))
+    };
+    let weights = {
+        let (to, config, stopping) = (to.clone(), config.clone(), stopping.clone());
+        // Versions below the next weights_latency round's.
+        let base = weights_base(round) - (1 << 31);
+        std::thread::spawn(move || {
+            publish_weights(
+                &to,
+                &config,
+                weights_values,
+                base,
+                || stopping.requested(),
+                |_| Ok(()),
+            )
+        })
     };
     let mut first: Option<Instant> = None;
     let (mut batches, mut expected, mut checksum) = (0u64, None, 0.0f64);
@@ -268,6 +286,9 @@ fn transitions_per_s(
     sender
         .join()
         .map_err(|_| anyhow!("the sending thread panicked"))??;
+    weights
+        .join()
+        .map_err(|_| anyhow!("the weights thread panicked"))??;
     drop(subscriber);
     std::hint::black_box(checksum);
     if batches == 0 {
@@ -320,7 +341,7 @@ fn weights_latency(
     values: usize,
     round: u32,
 ) -> Result<((f64, f64), (f64, f64))> {
-    let base = u64::from(round) << 32;
+    let base = weights_base(round);
     let sent: Arc<Mutex<Vec<Instant>>> = Arc::new(Mutex::new(Vec::new()));
     let stopping = Stop::manual();
     let readers: Vec<_> = [main.clone(), remote.clone()]
@@ -330,37 +351,20 @@ fn weights_latency(
             std::thread::spawn(move || read_weights(&ns, &config, &sent, base, &stopping))
         })
         .collect();
-    let node = main.node("bench-weights")?;
-    let publisher = services::WEIGHTS
-        .open(&node, main, config)?
-        .publisher_builder()
-        .initial_max_slice_len(values)
-        .create()
-        .map_err(|e| anyhow!("publishing weights: {e:?}"))?;
     // The readers and the bridge's remote side connect first.
     std::thread::sleep(Duration::from_millis(500));
-    let parameters = vec![0.5f32; values];
     let started = Instant::now();
-    let mut version = base;
-    while started.elapsed() < duration {
-        version += 1;
-        let mut sample = publisher
-            .loan_slice_uninit(values)
-            .context("loaning weights")?;
-        *sample.user_header_mut() = WeightsHeader {
-            version,
-            len: values as u64,
-            ..WeightsHeader::default()
-        };
-        let sample = sample.write_from_slice(&parameters);
-        sent.lock()
-            .map_err(|_| anyhow!("poisoned"))?
-            .push(Instant::now());
-        sample
-            .send()
-            .map_err(|e| anyhow!("publishing weights: {e:?}"))?;
-        std::thread::sleep(WEIGHTS_PERIOD);
-    }
+    publish_weights(
+        main,
+        config,
+        values,
+        base,
+        || started.elapsed() >= duration,
+        |at| {
+            sent.lock().map_err(|_| anyhow!("poisoned"))?.push(at);
+            Ok(())
+        },
+    )?;
     std::thread::sleep(Duration::from_millis(500));
     stopping.request();
     let mut figures = Vec::new();
@@ -374,6 +378,50 @@ fn weights_latency(
         figures.push((at(0.5), at(0.99)));
     }
     Ok((figures[0], figures[1]))
+}
+
+/// The versions of round `round`'s weights measurement follow this one.
+fn weights_base(round: u32) -> u64 {
+    u64::from(round) << 32
+}
+
+/// Publishes weights of `values` parameters in `ns` every [`WEIGHTS_PERIOD`] until `done`,
+/// versions from `base + 1`; `sent` gets each one's time of publication, just before it is sent.
+fn publish_weights(
+    ns: &RunNamespace,
+    config: &Config,
+    values: usize,
+    base: u64,
+    done: impl Fn() -> bool,
+    mut sent: impl FnMut(Instant) -> Result<()>,
+) -> Result<()> {
+    let node = ns.node("bench-weights")?;
+    let publisher = services::WEIGHTS
+        .open(&node, ns, config)?
+        .publisher_builder()
+        .initial_max_slice_len(values)
+        .create()
+        .map_err(|e| anyhow!("publishing weights: {e:?}"))?;
+    let parameters = vec![0.5f32; values];
+    let mut version = base;
+    while !done() {
+        version += 1;
+        let mut sample = publisher
+            .loan_slice_uninit(values)
+            .context("loaning weights")?;
+        *sample.user_header_mut() = WeightsHeader {
+            version,
+            len: values as u64,
+            ..WeightsHeader::default()
+        };
+        let sample = sample.write_from_slice(&parameters);
+        sent(Instant::now())?;
+        sample
+            .send()
+            .map_err(|e| anyhow!("publishing weights: {e:?}"))?;
+        std::thread::sleep(WEIGHTS_PERIOD);
+    }
+    Ok(())
 }
 
 /// Milliseconds from each version's publication (`sent[version - base - 1]`) to its arrival

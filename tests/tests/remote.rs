@@ -1,7 +1,7 @@
 //! Remote actors: a second iceoryx2 domain on this machine, as a second host would have, joined
 //! to the learner's only by the bridge over 127.0.0.1 with the run's keys (mutual TLS): what
-//! crosses it, its faults (a cut connection, a killed bridge, a killed actor host), and the peers
-//! nobody invited.
+//! crosses it, its faults (a cut connection, a killed bridge, a killed actor host), the peers
+//! nobody invited, and traffic at full speed both ways.
 
 use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
@@ -486,6 +486,34 @@ fn the_run_goes_on_through_a_cut_connection_a_killed_bridge_and_a_killed_actor_h
         learner.log_text()
     );
     assert_no_files_left(&main);
+}
+
+/// Traffic at full speed both ways over mutual TLS (`supervisor bench-link`: transitions toward
+/// the learner's host as fast as the path takes them, while it sends the default network's weights
+/// back every second): every batch arrives, in order. Zenoh's own TLS link closed under this load
+/// and lost the batches in flight, about 65, in every invocation's second round
+/// (vendor/zenoh-link-tls/README.md); the bench fails on the first missing batch.
+#[test]
+fn the_link_over_tls_loses_nothing_under_load_in_both_directions() {
+    let dir = std::env::temp_dir().join(format!("throng-e2e-bench-link-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("creating the test directory");
+    let output = std::process::Command::new(bin_dir().join("supervisor"))
+        .args(["bench-link", "--seconds", "2", "--rounds", "3"])
+        .current_dir(&dir)
+        .output()
+        .expect("running supervisor bench-link");
+    let _ = std::fs::remove_dir_all(&dir);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "bench-link failed: {}\n{stdout}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(
+        stdout.matches("(TLS)").count(),
+        3,
+        "three rounds over TLS: {stdout}"
+    );
 }
 
 /// A Zenoh session that joins at `endpoint` as an actor host would: with `keys` (one host's
