@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use throng_shared::weights::PolicyFile;
+use throng_networks::weights::PolicyFile;
 
 use crate::record::{Record, RecordError};
 use throng_shared::run::checkpoint::POLICY_FILE;
@@ -98,7 +98,7 @@ pub enum CardError {
     },
     /// A policy file is refused.
     #[error(transparent)]
-    Policy(#[from] throng_shared::weights::PolicyFileError),
+    Policy(#[from] throng_networks::weights::PolicyFileError),
     /// A record is malformed.
     #[error(transparent)]
     Record(#[from] RecordError),

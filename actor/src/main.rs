@@ -12,8 +12,8 @@ use throng_actor::process::{evaluator, yield_to_learner};
 use throng_actor::sim::robot::ActionGrid;
 use throng_actor::tools::{bench, render, tune};
 use throng_actor::{Actor, ActorIdentity, Env};
+use throng_networks::network::device;
 use throng_shared::config::{ConfigArgs, ConfigFiles, Protocol, ScenarioKind};
-use throng_shared::network::device;
 use throng_shared::run::RunDir;
 use throng_shared::seed::Rng;
 use throng_shared::{Config, RunNamespace, Stop};
@@ -47,7 +47,7 @@ impl PolicyConfig for ConfigFiles {
         let Some(file) = file else {
             return Ok(self.load()?);
         };
-        let trained = throng_shared::weights::PolicyFile::read(&file)?.config;
+        let trained = throng_networks::weights::PolicyFile::read(&file)?.config;
         Ok(Config::from_toml_with(
             &trained.to_toml(),
             &file.display().to_string(),

@@ -11,13 +11,13 @@ use crate::sim::geometry::Vec2;
 use crate::sim::orca::{Neighbour, Orca};
 use crate::sim::robot::{ActionGrid, Command};
 use burn::prelude::*;
+use throng_networks::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
+use throng_networks::weights;
 use throng_shared::config::{Algorithm, BaselineConfig, Config, RobotConfig};
-use throng_shared::network::{NetworkSpec, ObservationBatch, PolicyNetwork, QNetwork};
 use throng_shared::run::checkpoint::{
     CHECKPOINTS_DIR, MANIFEST, POLICY_FILE, is_complete, newest_complete_with,
 };
 use throng_shared::seed::Rng;
-use throng_shared::weights;
 
 /// What a baseline robot knows of the people: everyone exactly, or with
 /// `baseline.sensor_range` > 0 (CrowdNav++'s robots) those whose edge is within the range and

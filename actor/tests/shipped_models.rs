@@ -12,7 +12,7 @@ use throng_actor::evaluation::{episode_seed, run_episode};
 use throng_actor::policy::{Policy, load_learned};
 use throng_actor::record::EpisodeLine;
 use throng_actor::sim::env::Env;
-use throng_shared::network::device;
+use throng_networks::network::device;
 use throng_shared::run::checkpoint::POLICY_FILE;
 
 /// Episodes of each record replayed.

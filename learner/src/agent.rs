@@ -9,9 +9,9 @@ use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::ddpg::{Ddpg, PolicyDiagnostics};
 use crate::dqn::{Dqn, UpdateOutput};
 use crate::td3::Td3;
+use throng_networks::weights;
 use throng_shared::config::{Algorithm, Config};
 use throng_shared::seed::Rng;
-use throng_shared::weights;
 
 /// The agent being trained (boxed: the agents differ in size by their networks).
 pub enum Agent {

@@ -5,8 +5,8 @@
 //! The pipeline thread does both while the previous update runs.
 
 use burn::prelude::*;
+use throng_networks::network::ObservationBatch;
 use throng_shared::config::Config;
-use throng_shared::network::ObservationBatch;
 use throng_shared::wire::{NO_ACTION_INDEX, SampledTransition};
 
 /// A batch in host memory, reused from one sample to the next.

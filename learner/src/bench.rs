@@ -12,10 +12,10 @@ use serde::Serialize;
 use crate::agent::Agent;
 use crate::batch::{DeviceBatch, HostBatch};
 use crate::optim::training_device;
+use throng_networks::network::{NetworkSpec, device};
+use throng_networks::weights::parameter_count;
 use throng_shared::config::{Algorithm, Config};
-use throng_shared::network::{NetworkSpec, device};
 use throng_shared::seed::Rng;
-use throng_shared::weights::parameter_count;
 use throng_shared::wire::{ACTION_DIM, FRAMES, NO_ACTION_INDEX, SampledTransition, Transition};
 
 /// Measured figures.
@@ -109,9 +109,9 @@ pub fn run(config: &Config, updates: usize) -> LearnerBench {
     let fresh = fresh_update_times(config, &mut agent, updates);
     let spec = NetworkSpec::acting(config);
     let parameters = match config.run.algorithm {
-        Algorithm::Dqn => parameter_count(&throng_shared::network::QNetwork::new(&spec, &plain)),
+        Algorithm::Dqn => parameter_count(&throng_networks::network::QNetwork::new(&spec, &plain)),
         Algorithm::Ddpg | Algorithm::Td3 => {
-            parameter_count(&throng_shared::network::PolicyNetwork::new(&spec, &plain))
+            parameter_count(&throng_networks::network::PolicyNetwork::new(&spec, &plain))
         }
     };
     LearnerBench {

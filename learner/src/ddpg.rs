@@ -32,8 +32,8 @@ use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::dqn::UpdateOutput;
 use crate::optim::{Adam, gradients_by_parts, map_parts, soft_update};
 use crate::td3::TargetSmoothing;
+use throng_networks::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::config::{Config, DdpgConfig};
-use throng_shared::network::{CriticNetwork, NetworkSpec, PolicyNetwork, initialize};
 use throng_shared::seed::Rng;
 
 /// A freshly initialised μ, its output layer drawn in ±`ddpg.output_init`.
@@ -430,8 +430,8 @@ pub(crate) mod tests {
     use super::*;
     use crate::batch::HostBatch;
     use crate::optim::training_device;
+    use throng_networks::weights::flatten;
     use throng_shared::config::Backend;
-    use throng_shared::weights::flatten;
     use throng_shared::wire::{NO_ACTION_INDEX, STATE_DIM, SampledTransition, Transition};
 
     /// A tiny continuous-action configuration (90 beams, 4/6 channels, 16 hidden).

@@ -20,8 +20,8 @@ use burn::prelude::*;
 use crate::batch::DeviceBatch;
 use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use crate::optim::{Adam, gradients_by_parts, huber};
+use throng_networks::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::config::{Config, DqnConfig};
-use throng_shared::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::seed::Rng;
 
 /// What one update reports.

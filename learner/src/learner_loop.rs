@@ -24,6 +24,7 @@ use crate::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
 use crate::optim::training_device;
 use crate::pipeline::{Delivery, Demand, Fetched, Pipeline};
 use crate::plots::Plots;
+use throng_networks::weights::{self, PolicyFile, Publication};
 use throng_shared::config::Config;
 use throng_shared::run::checkpoint::POLICY_FILE;
 use throng_shared::run::{
@@ -32,7 +33,6 @@ use throng_shared::run::{
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_PRIORITY_UPDATES, RunNamespace};
 use throng_shared::stop::Stop;
-use throng_shared::weights::{self, PolicyFile, Publication};
 use throng_shared::wire::{
     EpisodeStats, EvaluationResult, LearnerStatus, PriorityUpdate, ReplayStats, WeightsHeader,
 };

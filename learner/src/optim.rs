@@ -48,7 +48,7 @@ fn flush_subnormals_to_zero() {
 
 /// The training device: `backend` with autodiff.
 pub fn training_device(backend: Backend) -> Device {
-    throng_shared::network::device(backend).autodiff()
+    throng_networks::network::device(backend).autodiff()
 }
 
 /// The gradients of a loss that sums over a batch, computed on the batch's pieces
@@ -511,13 +511,13 @@ pub fn soft_update<M: Module>(target: M, online: &M, tau: f64) -> M {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use throng_networks::network::{NetworkSpec, QNetwork, initialize};
+    use throng_networks::weights::flatten;
     use throng_shared::config::Config;
-    use throng_shared::network::{NetworkSpec, QNetwork, initialize};
     use throng_shared::seed::Rng;
-    use throng_shared::weights::flatten;
 
     use crate::ddpg::{new_critic, tests::tiny_batch};
-    use throng_shared::network::CriticNetwork;
+    use throng_networks::network::CriticNetwork;
 
     /// A critic whose dense layer (25 k weights) is split between the cores, and a batch.
     fn critic_and_batch() -> (CriticNetwork, DeviceBatch) {

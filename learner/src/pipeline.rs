@@ -13,9 +13,9 @@ use anyhow::{Context, Result, bail};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
 
 use crate::batch::{DeviceBatch, HostBatch};
+use throng_networks::network::device;
 use throng_shared::backoff::Backoff;
 use throng_shared::config::Config;
-use throng_shared::network::device;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::stop::Stop;
 use throng_shared::wire::{SampleRequest, SampleStatus};

@@ -27,8 +27,8 @@ use crate::ddpg::{
 };
 use crate::dqn::UpdateOutput;
 use crate::optim::{Adam, map_parts, soft_update};
+use throng_networks::network::{CriticNetwork, PolicyNetwork, project_actions};
 use throng_shared::config::{Config, DdpgConfig, Td3Config};
-use throng_shared::network::{CriticNetwork, PolicyNetwork, project_actions};
 use throng_shared::seed::{Rng, Stream, derive};
 
 /// The target action ã = project(μ'(s') + clip(noise, −clip, clip)), `[B, action_dim]`.
@@ -272,8 +272,8 @@ mod tests {
     use crate::ddpg::tests::{assert_close, expected_priorities, tiny_batch, tiny_config};
     use crate::dqn::tests::t;
     use crate::optim::training_device;
+    use throng_networks::weights::flatten;
     use throng_shared::config::Backend;
-    use throng_shared::weights::flatten;
 
     fn values(x: Tensor<2>) -> Vec<f32> {
         x.into_data().iter::<f32>().collect()

@@ -7,9 +7,9 @@
 use throng_learner::Learner;
 use throng_learner::batch::HostBatch;
 use throng_learner::bench::synthetic_batch;
+use throng_networks::network::device;
 use throng_shared::checksum::checksum;
 use throng_shared::config::Config;
-use throng_shared::network::device;
 use throng_shared::run::RunDir;
 use throng_shared::seed::Rng;
 

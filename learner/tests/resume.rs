@@ -4,10 +4,10 @@
 use throng_learner::Learner;
 use throng_learner::batch::HostBatch;
 use throng_learner::bench::synthetic_batch;
+use throng_networks::network::device;
+use throng_networks::weights::flatten;
 use throng_shared::config::Config;
-use throng_shared::network::device;
 use throng_shared::run::RunDir;
-use throng_shared::weights::flatten;
 
 fn config(algorithm: &str) -> Config {
     Config::from_toml(

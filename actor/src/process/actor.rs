@@ -29,13 +29,13 @@ use crate::process::nstep::{Ending, NStepBuffer, Step};
 use crate::process::sender::TransitionSender;
 use crate::sim::env::{Env, StepResult};
 use crate::sim::robot::Command;
+use throng_networks::network::{ObservationBatch, device};
+use throng_networks::weights;
 use throng_shared::config::{Algorithm, Config, RobotConfig};
-use throng_shared::network::{ObservationBatch, device};
 use throng_shared::run::{ActorReport, CounterFile, Role, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
 use throng_shared::stop::Stop;
-use throng_shared::weights;
 use throng_shared::wire::{
     ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Transition,
     TransitionBatch, WeightsHeader,

@@ -14,12 +14,12 @@ use anyhow::{Context, Result};
 use crate::evaluation::{EpisodeResult, episode_seed, summarize};
 use crate::policy::{LearnedNetwork, LearnedPolicy};
 use crate::sim::env::Env;
+use throng_networks::network::device;
+use throng_networks::weights;
 use throng_shared::config::Config;
-use throng_shared::network::device;
 use throng_shared::run::Role;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::stop::Stop;
-use throng_shared::weights;
 use throng_shared::wire::{EvaluationResult, Outcome, WeightsHeader};
 
 /// Runs one greedy episode, returning its result and, for a Q-network, the summed

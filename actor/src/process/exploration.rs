@@ -1,8 +1,8 @@
 //! Exploration on the actors: ε of the DQN's ε-greedy choice (the Ape-X ladder over every
 //! environment of the run, or a linear decay) and the noise DDPG and TD3 add to μ(s).
 
+use throng_networks::network::project_action;
 use throng_shared::config::{ActionNoise, DdpgConfig, EpsilonSchedule, ExplorationConfig};
-use throng_shared::network::project_action;
 use throng_shared::seed::Rng;
 use throng_shared::wire::ACTION_DIM;
 

@@ -2,8 +2,8 @@
 //! and acceleration limits, and the discrete command grid DQN chooses from.
 
 use crate::sim::geometry::{Vec2, rotate};
+use throng_networks::network::project_action;
 use throng_shared::config::RobotConfig;
-use throng_shared::network::project_action;
 use throng_shared::wire::ACTION_DIM;
 
 /// A body-frame velocity command: forward, leftward (m/s) and turn rate (rad/s).

@@ -3,11 +3,11 @@
 //! panic fails the test. `THRONG_FUZZ_CASES` sets the number of cases (default 2,000 per
 //! target; RELIABILITY.md documents a 100,000-case run).
 
+use throng_networks::network::{NetworkSpec, QNetwork, initialize};
+use throng_networks::weights::{self, PolicyFile, Publication};
 use throng_shared::checksum::checksum;
 use throng_shared::config::Config;
-use throng_shared::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::seed::Rng;
-use throng_shared::weights::{self, PolicyFile, Publication};
 use throng_shared::wire::WeightsHeader;
 
 fn cases() -> usize {

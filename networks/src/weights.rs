@@ -9,9 +9,9 @@
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::prelude::*;
 
-use crate::checksum::checksum_f32;
-use crate::seed::mix64;
-use crate::wire::WeightsHeader;
+use throng_shared::checksum::checksum_f32;
+use throng_shared::seed::mix64;
+use throng_shared::wire::WeightsHeader;
 
 /// Why a weights message was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -219,7 +219,7 @@ pub enum PolicyFileError {
         /// The file.
         path: std::path::PathBuf,
         /// The configuration error.
-        source: crate::config::ConfigError,
+        source: throng_shared::config::ConfigError,
     },
 }
 
@@ -236,7 +236,7 @@ const POLICY_MAGIC_V1: &[u8; 8] = b"THRNGPOL";
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolicyFile {
     /// The training configuration.
-    pub config: crate::config::Config,
+    pub config: throng_shared::config::Config,
     /// Version, layout id and checksum of `values`.
     pub header: WeightsHeader,
     /// The parameters in visit order.
@@ -267,9 +267,9 @@ impl PolicyFile {
         for v in &self.values {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
-        let sum = crate::checksum::checksum(&bytes);
+        let sum = throng_shared::checksum::checksum(&bytes);
         bytes.extend_from_slice(&sum.to_le_bytes());
-        crate::run::write_atomic(path, &bytes).map_err(|source| PolicyFileError::Io {
+        throng_shared::run::write_atomic(path, &bytes).map_err(|source| PolicyFileError::Io {
             path: path.to_path_buf(),
             source,
         })
@@ -296,7 +296,7 @@ impl PolicyFile {
         let (body, tail) = bytes.split_at(bytes.len() - 8);
         let mut sum = [0u8; 8];
         sum.copy_from_slice(tail);
-        if crate::checksum::checksum(body) != u64::from_le_bytes(sum) {
+        if throng_shared::checksum::checksum(body) != u64::from_le_bytes(sum) {
             return Err(PolicyFileError::Corrupt {
                 path: path.to_path_buf(),
             });
@@ -318,11 +318,12 @@ impl PolicyFile {
         let config_len = word(take(8)?) as usize;
         let config_text = std::str::from_utf8(take(config_len)?)
             .map_err(|_| malformed("configuration is not UTF-8"))?;
-        let config = crate::config::Config::from_toml(config_text, &path.display().to_string())
-            .map_err(|source| PolicyFileError::Config {
-                path: path.to_path_buf(),
-                source,
-            })?;
+        let config =
+            throng_shared::config::Config::from_toml(config_text, &path.display().to_string())
+                .map_err(|source| PolicyFileError::Config {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
         let mut fields = [0u64; 6];
         for f in &mut fields {
             *f = word(take(8)?);
@@ -360,10 +361,10 @@ impl PolicyFile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Config;
     use crate::network::{NetworkSpec, ObservationBatch, QNetwork, initialize};
-    use crate::seed::Rng;
-    use crate::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
+    use throng_shared::config::Config;
+    use throng_shared::seed::Rng;
+    use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
 
     fn observation(seed: u64) -> Observation {
         let mut rng = Rng::new(seed);

@@ -16,9 +16,9 @@ use burn::prelude::*;
 use burn::tensor::activation::{relu, tanh};
 use burn::tensor::module::linear;
 
-use crate::config::{Algorithm, Backend, Config};
-use crate::seed::Rng;
-use crate::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
+use throng_shared::config::{Algorithm, Backend, Config};
+use throng_shared::seed::Rng;
+use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, STATE_DIM};
 
 /// The burn device of `backend` (CPU; no autodiff).
 pub fn device(backend: Backend) -> Device {
