@@ -310,6 +310,88 @@ fn lockstep_runs_with_one_seed_are_byte_identical_and_another_seed_differs() {
     assert_ne!(manifest_a, manifest_c);
 }
 
+/// The digests of README's `--lockstep --seed 7` (2 actors, 8 rounds) with each algorithm's
+/// recipe: its metrics without wall-clock figures, and its final checkpoint's networks and
+/// optimizer state (the other files hold the run's directory). The learner's redesign (issue 36)
+/// must give the same bytes; a change meant to alter training records the new digest here and
+/// says why. burn picks its SIMD kernels by the CPU's features at run time, so another kind of
+/// CPU may give other bytes: one digest per kind, and a kind without one is reported (with its
+/// digests, to record), not checked. Recorded on an AMD EPYC (2026-12-22).
+const LOCKSTEP_DIGESTS: [(&str, &str, u64); 3] = [
+    (
+        "default.toml",
+        "x86-64 without AVX-512",
+        0xdd0f_f1fa_2333_6dfa,
+    ),
+    ("ddpg.toml", "x86-64 without AVX-512", 0xdac8_cae8_7dd5_827f),
+    ("td3.toml", "x86-64 without AVX-512", 0xfe5e_0009_1d02_c1a6),
+];
+
+/// This CPU's kind, as [`LOCKSTEP_DIGESTS`] names them.
+fn cpu_kind() -> &'static str {
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        "x86-64 with AVX-512"
+    } else {
+        "x86-64 without AVX-512"
+    }
+}
+
+/// The digest of the lockstep run of `recipe` (a file of deploy/configs/, laid over the
+/// defaults), seed 7.
+fn lockstep_digest(recipe: &str) -> u64 {
+    let toml = match recipe {
+        "default.toml" => String::new(),
+        _ => {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/configs");
+            std::fs::read_to_string(path.join(recipe)).expect("the recipe")
+        }
+    };
+    let run = TestRun::new(
+        &format!("lock-{}", recipe.trim_end_matches(".toml")),
+        &format!("{toml}\n[lockstep]\nrounds = 8\n"),
+    );
+    let mut sup = supervisor(&run, &["--lockstep", "--seed", "7"]);
+    let status = sup.wait(Duration::from_secs(600));
+    assert!(status.success(), "{}", sup.log_text());
+    let metrics = deterministic_metrics(&run);
+    assert!(
+        metrics.iter().any(|r| r.contains(r#""kind":"learner""#)),
+        "no learner record"
+    );
+    let manifest: Vec<Value> =
+        serde_json::from_str(&final_manifest(&run.run_dir())).expect("a MANIFEST");
+    let mut text = metrics.join("\n");
+    for file in manifest {
+        let name = file["name"].as_str().unwrap_or("");
+        if name.ends_with(".bpk") || name.ends_with(".state") {
+            text.push_str(&format!("\n{name} {} {}", file["len"], file["checksum"]));
+        }
+    }
+    throng_shared::checksum::checksum(text.as_bytes())
+}
+
+#[test]
+fn the_readme_lockstep_run_of_seed_7_gives_its_recorded_bytes_for_every_algorithm() {
+    let kind = cpu_kind();
+    let mut changed = Vec::new();
+    for (recipe, _, recorded) in LOCKSTEP_DIGESTS.iter().filter(|(_, k, _)| *k == kind) {
+        let digest = lockstep_digest(recipe);
+        if digest != *recorded {
+            changed.push(format!("{recipe}: {digest:#x}, recorded {recorded:#x}"));
+        }
+    }
+    if !LOCKSTEP_DIGESTS.iter().any(|(_, k, _)| *k == kind) {
+        eprintln!("NOT CHECKED: no lockstep digest recorded for {kind}");
+        for recipe in ["default.toml", "ddpg.toml", "td3.toml"] {
+            eprintln!("  {recipe}: {:#x} on this machine", lockstep_digest(recipe));
+        }
+    }
+    assert!(
+        changed.is_empty(),
+        "the lockstep runs of seed 7 changed on {kind}: {changed:?}"
+    );
+}
+
 #[test]
 fn the_readme_lockstep_command_keeps_completing_rounds() {
     // README's `--lockstep --seed 7` with the default configuration. The replay server's rate
