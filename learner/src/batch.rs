@@ -187,3 +187,57 @@ impl DeviceBatch {
         }
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use throng_shared::config::{Backend, Config};
+    use throng_shared::seed::Rng;
+    use throng_shared::wire::{NO_ACTION_INDEX, SampledTransition, Transition};
+
+    /// A tiny continuous-action configuration (90 beams, 4/6 channels, 16 hidden).
+    pub(crate) fn tiny_config(algorithm: &str) -> Config {
+        Config::from_toml(
+            &format!(
+                "[run]\nalgorithm = \"{algorithm}\"\n[laser]\nfov_deg = 90.0\n[network]\nconv_channels = [4, 6]\nconv_kernels = [5, 3]\nconv_strides = [2, 2]\nhidden = [16]\n"
+            ),
+            "test",
+        )
+        .unwrap()
+    }
+
+    /// A batch of `n` seeded transitions with importance weight `weight`.
+    pub(crate) fn tiny_batch(config: &Config, n: usize, weight: f32, seed: u64) -> DeviceBatch {
+        let mut rng = Rng::new(seed);
+        let beams = config.laser.beams();
+        let items: Vec<SampledTransition> = (0..n)
+            .map(|i| {
+                let mut t = Transition::ZERO;
+                for obs in [&mut t.obs, &mut t.next_obs] {
+                    for frame in &mut obs.scans {
+                        for r in &mut frame[..beams] {
+                            *r = rng.below(10_001) as u16;
+                        }
+                    }
+                    for s in &mut obs.state {
+                        *s = rng.range(-1.0, 1.0) as f32;
+                    }
+                }
+                t.action_index = NO_ACTION_INDEX;
+                t.action[0] = rng.range(-0.7, 0.7) as f32;
+                t.action[1] = rng.range(-0.7, 0.7) as f32;
+                t.reward = rng.range(-1.0, 1.0) as f32;
+                t.discount = 0.97;
+                SampledTransition {
+                    key: i as u64,
+                    weight,
+                    reserved: 0,
+                    transition: t,
+                }
+            })
+            .collect();
+        let mut host = HostBatch::new(config);
+        host.fill(&items);
+        host.to_device(&throng_networks::network::device(Backend::Flex).autodiff())
+    }
+}

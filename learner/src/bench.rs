@@ -9,9 +9,9 @@ use crossbeam::channel;
 
 use serde::Serialize;
 
-use crate::agent::Agent;
+use crate::algo;
 use crate::batch::{DeviceBatch, HostBatch};
-use crate::optim::training_device;
+use crate::cpu::training_device;
 use throng_networks::network::{NetworkSpec, device};
 use throng_networks::weights::parameter_count;
 use throng_shared::config::{Algorithm, Config};
@@ -89,7 +89,7 @@ pub fn synthetic_batch(config: &Config, n: usize, seed: u64) -> Vec<SampledTrans
 /// Times `updates` updates (after `updates / 5 + 3` warm-up ones) on one fixed batch.
 pub fn run(config: &Config, updates: usize) -> LearnerBench {
     let training = training_device(config.learner.backend);
-    let mut agent = Agent::new(config, &training, &mut Rng::new(1));
+    let mut agent = algo::registry::new(config, &training, &mut Rng::new(1));
     let items = synthetic_batch(config, config.batch_size(), 2);
     let mut host = HostBatch::new(config);
     let plain = device(config.learner.backend);
@@ -103,10 +103,10 @@ pub fn run(config: &Config, updates: usize) -> LearnerBench {
     let batch_to_tensors_ms = start.elapsed().as_secs_f64() * 1e3 / conversions as f64;
     let batch = batch.expect("at least one conversion");
     for _ in 0..updates / 5 + 3 {
-        agent.update(&batch);
+        algo::update_on_compute_threads(agent.as_mut(), &batch);
     }
-    let times = sorted_update_times(&mut agent, updates, || batch.clone());
-    let fresh = fresh_update_times(config, &mut agent, updates);
+    let times = sorted_update_times(agent.as_mut(), updates, || batch.clone());
+    let fresh = fresh_update_times(config, agent.as_mut(), updates);
     let spec = NetworkSpec::acting(config);
     let parameters = match config.run.algorithm {
         Algorithm::Dqn => parameter_count(&throng_networks::network::QNetwork::new(&spec, &plain)),
@@ -134,7 +134,7 @@ const FRESH_SOURCES: u64 = 8;
 /// `updates` updates, each on the batch `next()` gives, timed without `next()`: milliseconds,
 /// sorted.
 fn sorted_update_times(
-    agent: &mut Agent,
+    agent: &mut dyn algo::Algorithm,
     updates: usize,
     mut next: impl FnMut() -> DeviceBatch,
 ) -> Vec<f64> {
@@ -142,7 +142,7 @@ fn sorted_update_times(
         .map(|_| {
             let batch = next();
             let t = Instant::now();
-            std::hint::black_box(agent.update(&batch));
+            std::hint::black_box(algo::update_on_compute_threads(agent, &batch));
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();
@@ -152,7 +152,11 @@ fn sorted_update_times(
 
 /// The update times on fresh batches: a second thread fills and converts them as the
 /// pipeline does (`learner.prefetch` ahead), cycling through `FRESH_SOURCES` synthetic ones.
-fn fresh_update_times(config: &Config, agent: &mut Agent, updates: usize) -> Vec<f64> {
+fn fresh_update_times(
+    config: &Config,
+    agent: &mut dyn algo::Algorithm,
+    updates: usize,
+) -> Vec<f64> {
     let sources: Vec<_> = (0..FRESH_SOURCES)
         .map(|i| synthetic_batch(config, config.batch_size(), 3 + i))
         .collect();

@@ -1,28 +1,20 @@
-//! throng-learner: trains the agent on batches from the replay server and publishes weights.
+//! throng-learner: trains the run's algorithm on batches from the replay server and publishes
+//! its weights.
 //!
-//! [`Dqn`], [`Ddpg`] and [`Td3`] each hold their networks, target networks and optimisers and perform
-//! one update the way their paper's pseudocode reads; [`Agent`] is whichever of them the run
-//! trains. The [`Pipeline`] fetches and prepares the next batch on a background thread; the
-//! [`Learner`] loop updates, sends priorities, publishes weights, checkpoints
-//! ([`checkpoint`]) and writes the metrics ([`metrics`]).
+//! - [`algo`]: DQN, DDPG and TD3, each behind one [`algo::Algorithm`], each update read as its
+//!   paper's pseudocode.
+//! - [`train`]: what drives them: the [`Learner`] (updates, priorities, weights, checkpoints,
+//!   metrics, plots, evaluation), the sampling thread ([`train::sampling`]), checkpoints and
+//!   metrics.
+//! - [`cpu`]: what they compute with: the training device and its compute threads, Adam fused
+//!   with gradient clipping, and losses over a batch computed on its pieces at once.
+//! - [`batch`]: a sampled batch on the host and on the device; [`bench`]: `learner bench`.
 #![deny(missing_docs)]
 
-pub mod agent;
+pub mod algo;
 pub mod batch;
 pub mod bench;
-pub mod checkpoint;
-pub mod ddpg;
-pub mod dqn;
-pub mod learner_loop;
-pub mod metrics;
-pub mod optim;
-pub mod pipeline;
-pub mod plots;
-pub mod td3;
+pub mod cpu;
+pub mod train;
 
-pub use agent::Agent;
-pub use ddpg::Ddpg;
-pub use dqn::Dqn;
-pub use learner_loop::Learner;
-pub use pipeline::Pipeline;
-pub use td3::Td3;
+pub use train::learner::Learner;

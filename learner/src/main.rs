@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use throng_learner::plots::{Plots, XAxis};
+use throng_learner::train::plots::{Plots, XAxis};
 use throng_learner::{Learner, bench};
 use throng_shared::config::{Algorithm, ConfigArgs, ConfigFiles};
 use throng_shared::run::RunDir;
@@ -75,7 +75,7 @@ enum Command {
 fn main() {
     keep_freed_buffers();
     throng_shared::logging::init("learner");
-    if let Err(e) = throng_learner::optim::start_compute_threads() {
+    if let Err(e) = throng_learner::cpu::start_compute_threads() {
         tracing::warn!("compute threads not configured: {e}");
     }
     if let Err(e) = run(Cli::parse()) {
@@ -103,7 +103,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Compare { title, out, runs } => {
-            throng_learner::plots::compare(&title, &runs, &out).map_err(anyhow::Error::msg)?;
+            throng_learner::train::plots::compare(&title, &runs, &out)
+                .map_err(anyhow::Error::msg)?;
             println!("wrote {}", out.display());
             Ok(())
         }

@@ -5,7 +5,6 @@ use throng_learner::Learner;
 use throng_learner::batch::HostBatch;
 use throng_learner::bench::synthetic_batch;
 use throng_networks::network::device;
-use throng_networks::weights::flatten;
 use throng_shared::config::Config;
 use throng_shared::run::RunDir;
 
@@ -20,11 +19,7 @@ fn config(algorithm: &str) -> Config {
 }
 
 fn acting(learner: &Learner) -> Vec<f32> {
-    match learner.agent() {
-        throng_learner::Agent::Dqn(d) => flatten(&d.acting_network()),
-        throng_learner::Agent::Ddpg(d) => flatten(&d.acting_network()),
-        throng_learner::Agent::Td3(d) => flatten(&d.acting_network()),
-    }
+    learner.agent().acting_weights().0
 }
 
 fn run_dir(tag: &str) -> RunDir {

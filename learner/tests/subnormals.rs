@@ -5,7 +5,7 @@ use std::hint::black_box;
 
 #[test]
 fn the_learner_and_its_worker_threads_flush_subnormals_to_zero() {
-    throng_learner::optim::start_compute_threads().expect("the first global pool of this process");
+    throng_learner::cpu::start_compute_threads().expect("the first global pool of this process");
     let tiny = black_box(f32::MIN_POSITIVE / 4.0);
     assert_eq!(
         black_box(tiny) * black_box(1.0f32),

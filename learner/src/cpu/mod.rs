@@ -516,7 +516,7 @@ mod tests {
     use throng_shared::config::Config;
     use throng_shared::seed::Rng;
 
-    use crate::ddpg::{new_critic, tests::tiny_batch};
+    use crate::batch::tests::tiny_batch;
     use throng_networks::network::CriticNetwork;
 
     /// A critic whose dense layer (25 k weights) is split between the cores, and a batch.
@@ -527,7 +527,10 @@ mod tests {
         )
         .unwrap();
         let device = training_device(Backend::Flex);
-        let critic = new_critic(&config, &device, &mut Rng::new(11));
+        let critic = initialize(
+            CriticNetwork::new(&NetworkSpec::critic(&config), &device),
+            &mut Rng::new(11),
+        );
         (critic, tiny_batch(&config, 16, 1.0, 12))
     }
 
@@ -715,7 +718,13 @@ mod tests {
         // A state for another network.
         let (other, _) = critic_and_batch();
         let small = Config::from_toml("[run]\nalgorithm = \"ddpg\"\n", "t").unwrap();
-        let bigger = new_critic(&small, &training_device(Backend::Flex), &mut Rng::new(1));
+        let bigger = initialize(
+            CriticNetwork::new(
+                &NetworkSpec::critic(&small),
+                &training_device(Backend::Flex),
+            ),
+            &mut Rng::new(1),
+        );
         assert!(Adam::new(1e-3, 1.0).restore(&bytes, &other).is_ok());
         assert!(
             Adam::new(1e-3, 1.0)

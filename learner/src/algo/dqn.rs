@@ -17,39 +17,13 @@
 
 use burn::prelude::*;
 
+use super::{Algorithm, UpdateOutput, acting_weights, export_safetensors};
 use crate::batch::DeviceBatch;
-use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::optim::{Adam, gradients_by_parts, huber};
+use crate::cpu::{Adam, gradients_by_parts, huber};
+use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use throng_networks::network::{NetworkSpec, QNetwork, initialize};
 use throng_shared::config::{Config, DqnConfig};
 use throng_shared::seed::Rng;
-
-/// What one update reports.
-#[derive(Debug, Clone, PartialEq)]
-pub struct UpdateOutput {
-    /// The (weighted) loss.
-    pub loss: f32,
-    /// Mean Q(s, a) over the batch.
-    pub mean_q: f32,
-    /// |y − Q(s, a)| per transition: the new priorities.
-    pub td_abs: Vec<f32>,
-    /// The gradient's global norm before clipping.
-    pub grad_norm: f32,
-}
-
-impl UpdateOutput {
-    /// What an update reports, from its loss, its gradient norm and the Q(s, a) and y − Q of
-    /// the batch's pieces (`[rows, 1]` each, in batch order).
-    pub fn from_parts(loss: f32, grad_norm: f64, parts: Vec<(Tensor<2>, Tensor<2>)>) -> Self {
-        let (q, td): (Vec<_>, Vec<_>) = parts.into_iter().unzip();
-        Self {
-            loss,
-            mean_q: Tensor::cat(q, 0).mean().into_scalar::<f32>(),
-            td_abs: Tensor::cat(td, 0).abs().into_data().iter::<f32>().collect(),
-            grad_norm: grad_norm as f32,
-        }
-    }
-}
 
 /// The TD target y = R + γ^k · Q̂(s', a*), a* = argmax_a Q(s', a) when the online network's
 /// values `next_q_online` are given (double DQN), else the target's own argmax. All `[B, ·]`.
@@ -89,14 +63,16 @@ impl Dqn {
         }
     }
 
-    /// Updates performed.
-    pub fn updates(&self) -> u64 {
-        self.updates
+    /// The network the actors act with (a plain copy of the online network).
+    pub fn acting_network(&self) -> QNetwork {
+        self.online.valid()
     }
+}
 
+impl Algorithm for Dqn {
     /// One update on `batch` (see the module docs). Steps 2 and 3 run on the batch's two
     /// pieces at once ([`gradients_by_parts`]).
-    pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
+    fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
         let target = &self.target;
         let online_next = c.double.then(|| self.online.valid());
@@ -137,20 +113,40 @@ impl Dqn {
         UpdateOutput::from_parts(loss, grad_norm, parts)
     }
 
-    /// The network the actors act with (a plain copy of the online network).
-    pub fn acting_network(&self) -> QNetwork {
-        self.online.valid()
+    /// Updates performed.
+    fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    fn is_continuous(&self) -> bool {
+        false
+    }
+
+    fn acting_weights(&self) -> (Vec<f32>, u64) {
+        acting_weights(&self.acting_network())
+    }
+
+    fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
+        export_safetensors(&self.acting_network(), path)
+    }
+
+    fn mean_q(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
+        self.acting_network()
+            .forward(scans, state)
+            .max_dim(1)
+            .mean()
+            .into_scalar::<f32>()
     }
 
     /// Writes the agent's parts into a checkpoint.
-    pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
+    fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
         w.module("online.bpk", &self.online)?;
         w.module("target.bpk", &self.target)?;
         w.optimizer("adam.state", &self.optimizer)
     }
 
     /// Restores the agent's parts from a checkpoint taken after `updates` updates.
-    pub fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
+    fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
         self.online = r.module("online.bpk", self.online.clone())?;
         self.target = r.module("target.bpk", self.target.clone())?;
         r.optimizer("adam.state", &mut self.optimizer, &self.online)?;
@@ -160,17 +156,9 @@ impl Dqn {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
-
-    /// A `[rows, len / rows]` tensor of `values` on flex.
-    pub(crate) fn t(values: &[f32], rows: usize) -> Tensor<2> {
-        let cols = values.len() / rows;
-        Tensor::from_data(
-            TensorData::new(values.to_vec(), [rows, cols]),
-            &Device::flex(),
-        )
-    }
+    use crate::algo::tests::t;
 
     #[test]
     fn double_dqn_targets_match_hand_computed_values() {

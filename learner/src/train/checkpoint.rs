@@ -14,7 +14,7 @@ use throng_shared::checksum::checksum;
 use throng_shared::run::checkpoint::{DONE, MANIFEST, checkpoint_dirs, dir_name, is_complete};
 use throng_shared::run::write_atomic;
 
-use crate::optim::Adam;
+use crate::cpu::Adam;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]

@@ -10,7 +10,7 @@
 //! 5. every `policy_delay` updates: an actor step along ∇_θ Q₁(s, μ_θ(s)), then soft updates
 //!    θ' ← τθ + (1 − τ)θ' of the actor and both critics' targets.
 //!
-//! As in `ddpg.rs` (whose critic and actor steps this shares): n-step returns, prioritized
+//! As in `ddpg.rs` (whose critic and actor steps, in `actor_critic.rs`, this shares): n-step returns, prioritized
 //! replay (the new priority is |y − Q₁(s, a)|), exploration noise on the actors, gradient-norm
 //! clipping, the penalty on μ's pre-activations in the actor's loss, the cap on the target
 //! critics' values (`ReturnCap`). The smoothing noise is drawn from the learner's own
@@ -19,86 +19,18 @@
 
 use burn::prelude::*;
 
-use crate::batch::DeviceBatch;
-use crate::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
-use crate::ddpg::{
-    PolicyDiagnostics, ReturnCap, actor_adam, actor_step, capped, critic_adam, critic_step,
-    mean_q_of_policy, new_critic, new_policy, policy_diagnostics,
+use super::actor_critic::{
+    TargetSmoothing, actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy,
+    new_critic, new_policy, policy_diagnostics,
 };
-use crate::dqn::UpdateOutput;
-use crate::optim::{Adam, map_parts, soft_update};
-use throng_networks::network::{CriticNetwork, PolicyNetwork, project_actions};
+use super::task::{ReturnCap, capped};
+use super::{Algorithm, PolicyDiagnostics, UpdateOutput, acting_weights, export_safetensors};
+use crate::batch::DeviceBatch;
+use crate::cpu::{Adam, map_parts, soft_update};
+use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
+use throng_networks::network::{CriticNetwork, PolicyNetwork};
 use throng_shared::config::{Config, DdpgConfig, Td3Config};
-use throng_shared::seed::{Rng, Stream, derive};
-
-/// The target action ã = project(μ'(s') + clip(noise, −clip, clip)), `[B, action_dim]`.
-pub fn smoothed_target_action(next_action: Tensor<2>, noise: Tensor<2>, clip: f64) -> Tensor<2> {
-    project_actions(next_action + noise.clamp(-clip, clip))
-}
-
-/// Target-policy smoothing (TD3's, and DDPG's where `ddpg.target_smoothing` asks for it): noise
-/// N(0, `td3.policy_noise`) clipped to ±`td3.noise_clip` on μ'(s'), drawn from a generator of
-/// its own, seeded from the run seed and kept in checkpoints.
-#[derive(Debug, Clone)]
-pub struct TargetSmoothing {
-    sigma: f64,
-    clip: f64,
-    rng: Rng,
-}
-
-/// One batch's smoothing noise, drawn before the batch is split into pieces.
-pub struct SmoothingNoise {
-    noise: Tensor<2>,
-    clip: f64,
-}
-
-impl TargetSmoothing {
-    /// The checkpoint file of the generator (named for TD3, which had it first, so that its
-    /// checkpoints still resume).
-    const RNG_FILE: &str = "td3_rng.json";
-
-    /// The smoothing of `config`.
-    pub fn new(config: &Config) -> Self {
-        Self {
-            sigma: config.td3.policy_noise,
-            clip: config.td3.noise_clip,
-            rng: Rng::new(derive(config.run.seed, Stream::TargetSmoothing, &[])),
-        }
-    }
-
-    /// Noise for a batch of actions shaped like `like`, on its device.
-    pub fn draw(&mut self, like: &Tensor<2>) -> SmoothingNoise {
-        let [rows, cols] = like.dims();
-        let values: Vec<f32> = (0..rows * cols)
-            .map(|_| (self.sigma * self.rng.normal()) as f32)
-            .collect();
-        SmoothingNoise {
-            noise: Tensor::from_data(TensorData::new(values, [rows, cols]), &like.device()),
-            clip: self.clip,
-        }
-    }
-
-    /// Writes the generator into a checkpoint.
-    pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
-        w.json(Self::RNG_FILE, &self.rng)
-    }
-
-    /// Restores the generator from a checkpoint.
-    pub fn load(&mut self, r: &CheckpointReader) -> Result<(), CheckpointError> {
-        self.rng = r.json(Self::RNG_FILE)?;
-        Ok(())
-    }
-}
-
-impl SmoothingNoise {
-    /// ã for the piece of the batch that starts at row `start`: `next_action` smoothed by the
-    /// noise's rows from there.
-    pub fn smooth(&self, next_action: Tensor<2>, start: usize) -> Tensor<2> {
-        let rows = next_action.dims()[0];
-        let noise = self.noise.clone().narrow(0, start, rows);
-        smoothed_target_action(next_action, noise, self.clip)
-    }
-}
+use throng_shared::seed::Rng;
 
 /// The clipped double-Q target y = R + γ^k · min(Q'₁, Q'₂), all `[B, 1]`.
 pub fn twin_target(
@@ -148,13 +80,15 @@ impl Td3 {
         }
     }
 
-    /// Updates performed.
-    pub fn updates(&self) -> u64 {
-        self.updates
+    /// The network the actors act with (a plain copy of μ).
+    pub fn acting_network(&self) -> PolicyNetwork {
+        self.actor.valid()
     }
+}
 
+impl Algorithm for Td3 {
     /// One update on `batch` (see the module docs). The loss and Q reported are critic 1's.
-    pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
+    fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         // 2. ã = project(μ'(s') + clip(ε, −c, c)), the noise drawn for the whole batch.
         let noise = self.smoothing.draw(&batch.action);
         let (actor_target, critic_targets) = (&self.actor_target, &self.critic_targets);
@@ -209,23 +143,40 @@ impl Td3 {
         step
     }
 
-    /// The network the actors act with (a plain copy of μ).
-    pub fn acting_network(&self) -> PolicyNetwork {
-        self.actor.valid()
+    /// Updates performed.
+    fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    fn is_continuous(&self) -> bool {
+        true
+    }
+
+    fn acting_weights(&self) -> (Vec<f32>, u64) {
+        acting_weights(&self.acting_network())
+    }
+
+    fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
+        export_safetensors(&self.acting_network(), path)
     }
 
     /// Mean Q₁(s, μ(s)) over the given states.
-    pub fn mean_q_of_policy(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
+    fn mean_q(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
         mean_q_of_policy(&self.actor, &self.critics[0], scans, state)
     }
 
     /// μ against the first critic on the given states.
-    pub fn policy_diagnostics(&self, scans: Tensor<3>, state: Tensor<2>) -> PolicyDiagnostics {
-        policy_diagnostics(&self.actor, &self.critics[0], scans, state)
+    fn policy_diagnostics(&self, scans: Tensor<3>, state: Tensor<2>) -> Option<PolicyDiagnostics> {
+        Some(policy_diagnostics(
+            &self.actor,
+            &self.critics[0],
+            scans,
+            state,
+        ))
     }
 
     /// Writes the agent's parts into a checkpoint.
-    pub fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
+    fn save(&self, w: &mut CheckpointWriter) -> Result<(), CheckpointError> {
         w.module("actor.bpk", &self.actor)?;
         w.module("actor_target.bpk", &self.actor_target)?;
         w.optimizer("actor_adam.state", &self.actor_optimizer)?;
@@ -244,7 +195,7 @@ impl Td3 {
     }
 
     /// Restores the agent's parts from a checkpoint taken after `updates` updates.
-    pub fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
+    fn load(&mut self, r: &CheckpointReader, updates: u64) -> Result<(), CheckpointError> {
         self.actor = r.module("actor.bpk", self.actor.clone())?;
         self.actor_target = r.module("actor_target.bpk", self.actor_target.clone())?;
         r.optimizer("actor_adam.state", &mut self.actor_optimizer, &self.actor)?;
@@ -269,9 +220,10 @@ impl Td3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ddpg::tests::{assert_close, expected_priorities, tiny_batch, tiny_config};
-    use crate::dqn::tests::t;
-    use crate::optim::training_device;
+    use crate::algo::actor_critic::tests::{assert_close, expected_priorities};
+    use crate::algo::tests::t;
+    use crate::batch::tests::{tiny_batch, tiny_config};
+    use crate::cpu::training_device;
     use throng_networks::weights::flatten;
     use throng_shared::config::Backend;
 
@@ -289,29 +241,6 @@ mod tests {
         );
         // 1 + 0.9·min(2, 3); −0.5 + 0 (terminal); 0 + 0.5·min(−4, −2).
         assert_eq!(values(y), vec![1.0 + 0.9 * 2.0, -0.5, 0.5 * -4.0]);
-    }
-
-    #[test]
-    fn smoothing_noise_is_clipped_and_the_action_projected() {
-        let a = smoothed_target_action(
-            t(&[0.1, 0.2, 0.5, 0.0, 0.9, 0.9], 3),
-            t(&[0.3, -2.0, 0.1, 0.1, 0.5, 0.5], 3),
-            0.5,
-        );
-        let v = values(a);
-        // Row 1: (0.1 + 0.3, 0.2 − 0.5): the −2 is clipped to −0.5.
-        assert!(
-            (v[0] - 0.4).abs() < 1e-6 && (v[1] + 0.3).abs() < 1e-6,
-            "{v:?}"
-        );
-        // Row 2: (0.6, 0.1), inside the disc: unchanged.
-        assert!(
-            (v[2] - 0.6).abs() < 1e-6 && (v[3] - 0.1).abs() < 1e-6,
-            "{v:?}"
-        );
-        // Row 3: (1.4, 1.4) → clamped to (1, 1) → onto the unit disc (1/√2, 1/√2).
-        let s = std::f32::consts::FRAC_1_SQRT_2;
-        assert!((v[4] - s).abs() < 1e-5 && (v[5] - s).abs() < 1e-5, "{v:?}");
     }
 
     #[test]

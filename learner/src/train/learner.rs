@@ -16,14 +16,14 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use serde::{Deserialize, Serialize};
 
-use crate::agent::Agent;
+use crate::algo::UpdateOutput;
+use crate::algo::{self, Algorithm};
 use crate::batch::DeviceBatch;
-use crate::checkpoint::{CheckpointReader, CheckpointWriter, prune};
-use crate::dqn::UpdateOutput;
-use crate::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
-use crate::optim::training_device;
-use crate::pipeline::{Delivery, Demand, Fetched, Pipeline};
-use crate::plots::Plots;
+use crate::cpu::training_device;
+use crate::train::checkpoint::{CheckpointReader, CheckpointWriter, prune};
+use crate::train::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
+use crate::train::plots::Plots;
+use crate::train::sampling::{Delivery, Demand, Fetched, Pipeline};
 use throng_networks::weights::{self, PolicyFile, Publication};
 use throng_shared::config::Config;
 use throng_shared::run::checkpoint::POLICY_FILE;
@@ -64,7 +64,7 @@ pub struct LearnerState {
 pub struct Learner {
     config: Config,
     run_dir: RunDir,
-    agent: Agent,
+    agent: Box<dyn Algorithm>,
     state: LearnerState,
     resumed_from: u64,
 }
@@ -75,7 +75,7 @@ impl Learner {
     pub fn new(config: &Config, run_dir: RunDir, resume: bool) -> Result<Self> {
         let device = training_device(config.learner.backend);
         let mut rng = Rng::new(derive(config.run.seed, Stream::NetworkInit, &[]));
-        let mut agent = Agent::new(config, &device, &mut rng);
+        let mut agent = algo::registry::new(config, &device, &mut rng);
         let first_stage = config.curriculum.stages.first().map(|s| s.pedestrians);
         let mut state = LearnerState {
             pedestrians: first_stage.unwrap_or(config.scenario.pedestrians) as u32,
@@ -103,8 +103,8 @@ impl Learner {
     }
 
     /// The agent.
-    pub fn agent(&self) -> &Agent {
-        &self.agent
+    pub fn agent(&self) -> &dyn Algorithm {
+        self.agent.as_ref()
     }
 
     /// The counters.
@@ -114,7 +114,7 @@ impl Learner {
 
     /// One update on `batch`, counted.
     pub fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
-        let out = self.agent.update(batch);
+        let out = algo::update_on_compute_threads(self.agent.as_mut(), batch);
         self.state.updates = self.agent.updates();
         out
     }
@@ -539,9 +539,10 @@ impl Learner {
             loss: period.loss / n,
             mean_q: period.mean_q / n,
             grad_norm: period.grad_norm / n,
-            fixed_max_q: fixed.first.as_ref().map(|(scans, state)| {
-                f64::from(self.agent.mean_max_q(scans.clone(), state.clone()))
-            }),
+            fixed_max_q: fixed
+                .first
+                .as_ref()
+                .map(|(scans, state)| f64::from(self.agent.mean_q(scans.clone(), state.clone()))),
             pedestrians: self.state.pedestrians,
             replay_size: (!self.config.lockstep.enabled).then_some(replay.size),
             wall: WallClock {
@@ -712,7 +713,7 @@ impl Period {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ddpg::tests::{tiny_batch, tiny_config};
+    use crate::batch::tests::{tiny_batch, tiny_config};
 
     /// The goal distances (metres, `max_range` 10) of `states`.
     fn distances(states: &Tensor<2>) -> Vec<f64> {
