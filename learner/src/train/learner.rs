@@ -12,7 +12,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use burn::prelude::*;
+use iceoryx2::node::Node;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use serde::{Deserialize, Serialize};
 
@@ -218,194 +220,188 @@ impl Learner {
         .context("writing the run's config.toml")?;
         let node = ns.node(&Role::Learner.to_string())?;
         let _janitor = Janitor::spawn(ns, "learner-janitor", Duration::from_millis(100));
+        let mut session = self.start(&node, ns)?;
+        let max_updates = self.config.learner.max_updates;
+        let enough = |updates: u64| max_updates > 0 && updates >= max_updates;
+        while !stop.requested() && !enough(self.state.updates) {
+            self.receive(&mut session)?;
+            let flow = if self.config.lockstep.enabled {
+                self.lockstep_round(&mut session, stop)?
+            } else {
+                self.asynchronous_step(&mut session)?
+            };
+            if let Flow::Stop = flow {
+                break;
+            }
+        }
+        self.finish(session)
+    }
+
+    /// Opens the loop's services and files, publishes the initial (or resumed) weights (the
+    /// actors act only once weights arrive) and starts the sampling thread.
+    fn start(&mut self, node: &Node<Ipc>, ns: &RunNamespace) -> Result<Session> {
         let (values, _) = self.agent.acting_weights();
-        let weights_pub = services::WEIGHTS
-            .open(&node, ns, &self.config)?
-            .publisher_builder()
-            .initial_max_slice_len(values.len())
-            .create()
-            .context("publishing weights")?;
-        let priorities_pub = services::PRIORITIES
-            .open(&node, ns, &self.config)?
-            .publisher_builder()
-            .initial_max_slice_len(MAX_PRIORITY_UPDATES)
-            .create()
-            .context("publishing priorities")?;
-        let episodes = services::EPISODES
-            .open(&node, ns, &self.config)?
-            .subscriber_builder()
-            .create()
-            .context("subscribing to episodes")?;
-        let status_pub = services::LEARNER_STATUS
-            .open(&node, ns, &self.config)?
-            .publisher_builder()
-            .create()
-            .context("publishing learner status")?;
-        let replay_stats = services::REPLAY_STATS
-            .open(&node, ns, &self.config)?
-            .subscriber_builder()
-            .create()
-            .context("subscribing to replay stats")?;
-        let evaluations = services::EVALUATIONS
-            .open(&node, ns, &self.config)?
-            .subscriber_builder()
-            .create()
-            .context("subscribing to evaluations")?;
+        let ports = Ports::open(node, ns, &self.config, values.len())?;
         let metrics = MetricsWriter::open(&self.run_dir.metrics_file())
             .with_context(|| format!("opening {}", self.run_dir.metrics_file().display()))?;
-
-        // The actors act only once weights arrive: publish the initial (or resumed) ones now.
-        self.publish_weights(&weights_pub)?;
+        self.publish_weights(&ports.weights)?;
         tracing::info!(
             version = self.state.weights_version,
             params = values.len(),
             algorithm = ?self.config.run.algorithm,
             "weights published; learning"
         );
-        let pipeline = Pipeline::spawn(&self.config, ns);
-        let mut records = Records {
-            metrics,
-            plots: Plots::new(self.run_dir.plots_dir()),
-        };
-        let plot_every = Duration::from_secs_f64(self.config.learner.plot_interval);
-        let mut last_plot = Instant::now();
+        let learner = &self.config.learner;
+        Ok(Session {
+            ports,
+            pipeline: Pipeline::spawn(&self.config, ns),
+            records: Records {
+                metrics,
+                plots: Plots::new(self.run_dir.plots_dir()),
+            },
+            period: Period::new(),
+            replay: ReplayStats::default(),
+            fixed_states: FixedStates::default(),
+            pending_episodes: Vec::new(),
+            started: Instant::now(),
+            data_wait: Duration::ZERO,
+            connect: Every::new(CONNECT_PERIOD),
+            plot: Every::new(Duration::from_secs_f64(learner.plot_interval)),
+            checkpoint_clock: (learner.checkpoint_seconds > 0.0)
+                .then(|| Every::new(Duration::from_secs_f64(learner.checkpoint_seconds))),
+        })
+    }
 
-        let started = Instant::now();
-        let mut period = Period::new();
-        let mut replay = ReplayStats::default();
-        let mut fixed_states = FixedStates::default();
-        let mut data_wait = Duration::ZERO;
-        let mut pending_episodes: Vec<EpisodeStats> = Vec::new();
-        let lockstep = self.config.lockstep.clone();
-        let report_every = Duration::from_secs_f64(self.config.learner.report_interval);
-        let max_updates = self.config.learner.max_updates;
+    /// Takes what arrived: finished episodes (recorded later, in order), the replay's
+    /// counters, and evaluations (recorded now; they may advance the curriculum).
+    fn receive(&mut self, s: &mut Session) -> Result<()> {
+        if s.connect.due() {
+            // Delivers the newest weights (history 1) to actors that subscribed since the last
+            // publication, e.g. a restarted one.
+            s.ports
+                .weights
+                .update_connections()
+                .context("connecting weights subscribers")?;
+        }
+        while let Some(sample) = s.ports.episodes.receive().context("receiving episodes")? {
+            s.pending_episodes.push(*sample.payload());
+        }
+        while let Some(sample) = s
+            .ports
+            .replay_stats
+            .receive()
+            .context("receiving replay stats")?
+        {
+            s.replay = *sample.payload();
+        }
+        while let Some(sample) = s
+            .ports
+            .evaluations
+            .receive()
+            .context("receiving evaluations")?
+        {
+            let result = *sample.payload();
+            let record = eval_record(&result);
+            s.records.plots.add_eval(&record);
+            s.records.metrics.write(&Record::Eval(record))?;
+            self.advance_curriculum(&result);
+        }
+        Ok(())
+    }
 
-        let mut last_connect = Instant::now();
-        let checkpoint_every = (self.config.learner.checkpoint_seconds > 0.0)
-            .then(|| Duration::from_secs_f64(self.config.learner.checkpoint_seconds));
-        let mut last_checkpoint = Instant::now();
-        'run: loop {
-            if stop.requested() || (max_updates > 0 && self.state.updates >= max_updates) {
-                break;
-            }
-            if last_connect.elapsed() >= Duration::from_millis(50) {
-                // Delivers the newest weights (history 1) to actors that subscribed since the
-                // last publication, e.g. a restarted one.
-                last_connect = Instant::now();
-                weights_pub
+    /// One lockstep round: `updates_per_round` updates on batches of this round's data (none
+    /// while the table is below `replay.min_size`), the round's episodes in a fixed order, the
+    /// round's weights, a report.
+    fn lockstep_round(&mut self, s: &mut Session, stop: &Stop) -> Result<Flow> {
+        let round = self.state.round + 1;
+        for _ in 0..self.config.lockstep.updates_per_round {
+            s.pipeline.demand(Demand {
+                min_round: round,
+                priority_updates_sent: self.state.priority_messages,
+            });
+            let wait = Instant::now();
+            let delivery = loop {
+                if stop.requested() {
+                    return Ok(Flow::Stop);
+                }
+                s.ports
+                    .weights
                     .update_connections()
                     .context("connecting weights subscribers")?;
-            }
-            while let Some(sample) = episodes.receive().context("receiving episodes")? {
-                pending_episodes.push(*sample.payload());
-            }
-            while let Some(sample) = replay_stats.receive().context("receiving replay stats")? {
-                replay = *sample.payload();
-            }
-            while let Some(sample) = evaluations.receive().context("receiving evaluations")? {
-                let result = *sample.payload();
-                let record = eval_record(&result);
-                records.plots.add_eval(&record);
-                records.metrics.write(&Record::Eval(record))?;
-                self.advance_curriculum(&result);
-            }
-            if lockstep.enabled {
-                let round = self.state.round + 1;
-                for _ in 0..lockstep.updates_per_round {
-                    pipeline.demand(Demand {
-                        min_round: round,
-                        priority_updates_sent: self.state.priority_messages,
-                    });
-                    let wait = Instant::now();
-                    let delivery = loop {
-                        if stop.requested() {
-                            break 'run;
-                        }
-                        weights_pub
-                            .update_connections()
-                            .context("connecting weights subscribers")?;
-                        if let Some(d) = pipeline.next(Duration::from_millis(10))? {
-                            break d;
-                        }
-                    };
-                    data_wait += wait.elapsed();
-                    period.spent.data_wait += wait.elapsed();
-                    let Delivery::Batch(fetched) = delivery else {
-                        break; // below min_size: this round makes no updates
-                    };
-                    self.learn(&fetched, &mut fixed_states, &priorities_pub, &mut period)?;
+                if let Some(d) = s.pipeline.next(Duration::from_millis(10))? {
+                    break d;
                 }
-                self.state.round = round;
-                // Episodes are written per round, in a fixed order, so the file does not depend
-                // on which actor's message arrived first.
-                while let Some(sample) = episodes.receive().context("receiving episodes")? {
-                    pending_episodes.push(*sample.payload());
-                }
-                pending_episodes.sort_by_key(|e| (e.round, e.actor_id, e.env_id, e.episode));
-                self.record_episodes(&mut pending_episodes, &mut period, &mut records)?;
-                timed(&mut period.spent.weights, || {
-                    self.publish_weights(&weights_pub)
-                })?;
-                let clock = (started, data_wait);
-                self.report(
-                    &mut period,
-                    &replay,
-                    &fixed_states,
-                    clock,
-                    &mut records,
-                    &status_pub,
-                )?;
-                if lockstep.rounds > 0 && round >= lockstep.rounds {
-                    break;
-                }
-                continue;
-            }
+            };
+            s.waited(wait.elapsed());
+            let Delivery::Batch(fetched) = delivery else {
+                break; // below min_size: this round makes no updates
+            };
+            self.learn(&fetched, s)?;
+        }
+        self.state.round = round;
+        // Episodes are written per round, in a fixed order, so the file does not depend on
+        // which actor's message arrived first.
+        while let Some(sample) = s.ports.episodes.receive().context("receiving episodes")? {
+            s.pending_episodes.push(*sample.payload());
+        }
+        s.pending_episodes
+            .sort_by_key(|e| (e.round, e.actor_id, e.env_id, e.episode));
+        self.record_episodes(s)?;
+        timed(&mut s.period.spent.weights, || {
+            self.publish_weights(&s.ports.weights)
+        })?;
+        self.report(s)?;
+        let rounds = self.config.lockstep.rounds;
+        Ok(if rounds > 0 && round >= rounds {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    }
 
-            self.record_episodes(&mut pending_episodes, &mut period, &mut records)?;
-            let wait = Instant::now();
-            let delivery = pipeline.next(Duration::from_millis(10))?;
-            data_wait += wait.elapsed();
-            period.spent.data_wait += wait.elapsed();
-            if let Some(Delivery::Batch(fetched)) = delivery {
-                self.learn(&fetched, &mut fixed_states, &priorities_pub, &mut period)?;
-                if self
-                    .state
-                    .updates
-                    .is_multiple_of(self.config.learner.publish_interval)
-                {
-                    timed(&mut period.spent.weights, || {
-                        self.publish_weights(&weights_pub)
-                    })?;
-                }
-                let by_time =
-                    checkpoint_every.is_some_and(|every| last_checkpoint.elapsed() >= every);
-                if by_time
-                    || self
-                        .state
-                        .updates
-                        .is_multiple_of(self.config.learner.checkpoint_interval)
-                {
-                    timed(&mut period.spent.checkpoints, || self.checkpoint())?;
-                    last_checkpoint = Instant::now();
-                }
+    /// One step of the asynchronous loop: the episodes that arrived, an update if a batch is
+    /// ready, and the periodic tasks that are due (weights, checkpoint, plots, report).
+    fn asynchronous_step(&mut self, s: &mut Session) -> Result<Flow> {
+        self.record_episodes(s)?;
+        let wait = Instant::now();
+        let delivery = s.pipeline.next(Duration::from_millis(10))?;
+        s.waited(wait.elapsed());
+        if let Some(Delivery::Batch(fetched)) = delivery {
+            self.learn(&fetched, s)?;
+            let (updates, learner) = (self.state.updates, &self.config.learner);
+            if updates.is_multiple_of(learner.publish_interval) {
+                timed(&mut s.period.spent.weights, || {
+                    self.publish_weights(&s.ports.weights)
+                })?;
             }
-            if last_plot.elapsed() >= plot_every {
-                last_plot = Instant::now();
-                timed(&mut period.spent.records, || records.plots.draw());
-            }
-            if period.started.elapsed() >= report_every {
-                let clock = (started, data_wait);
-                self.report(
-                    &mut period,
-                    &replay,
-                    &fixed_states,
-                    clock,
-                    &mut records,
-                    &status_pub,
-                )?;
+            let by_time = s.checkpoint_clock.as_ref().is_some_and(Every::passed);
+            if by_time || updates.is_multiple_of(self.config.learner.checkpoint_interval) {
+                timed(&mut s.period.spent.checkpoints, || self.checkpoint())?;
+                if let Some(clock) = &mut s.checkpoint_clock {
+                    clock.restart();
+                }
             }
         }
+        if s.plot.due() {
+            timed(&mut s.period.spent.records, || s.records.plots.draw());
+        }
+        let report_every = Duration::from_secs_f64(self.config.learner.report_interval);
+        if s.period.started.elapsed() >= report_every {
+            self.report(s)?;
+        }
+        Ok(Flow::Continue)
+    }
 
+    /// After the loop: the sampling thread stopped, the last plots, a checkpoint, the report.
+    fn finish(&mut self, s: Session) -> Result<LearnerReport> {
+        let Session {
+            ports,
+            pipeline,
+            mut records,
+            started,
+            data_wait,
+            ..
+        } = s;
         drop(pipeline);
         records.plots.draw();
         let dir = self.checkpoint()?;
@@ -424,6 +420,7 @@ impl Learner {
             .write_report(Role::Learner, &report)
             .context("writing the learner report")?;
         tracing::info!(updates = report.updates, checkpoint = %dir.display(), "learner done");
+        drop(ports);
         Ok(report)
     }
 
@@ -454,69 +451,57 @@ impl Learner {
         }
     }
 
-    /// Counts and writes the finished episodes in `pending`, in their order.
-    fn record_episodes(
-        &mut self,
-        pending: &mut Vec<EpisodeStats>,
-        period: &mut Period,
-        records: &mut Records,
-    ) -> Result<()> {
+    /// Counts and writes the finished episodes that are pending, in their order.
+    fn record_episodes(&mut self, s: &mut Session) -> Result<()> {
         let started = Instant::now();
-        for e in pending.drain(..) {
+        for e in s.pending_episodes.drain(..) {
             self.state.episodes += 1;
             self.state.env_steps += u64::from(e.steps);
-            period.window.add(&e, self.state.weights_version);
-            records
+            s.period.window.add(&e, self.state.weights_version);
+            s.records
                 .metrics
                 .write(&Record::Episode(episode_record(&e)))?;
         }
-        period.spent.records += started.elapsed();
+        s.period.spent.records += started.elapsed();
         Ok(())
     }
 
     /// One update on `fetched`, its new priorities sent back. The batch's states may join the
     /// fixed states of the Q diagnostics.
-    fn learn(
-        &mut self,
-        fetched: &Fetched,
-        fixed: &mut FixedStates,
-        priorities: &Publisher<Ipc, [PriorityUpdate], ()>,
-        period: &mut Period,
-    ) -> Result<()> {
-        fixed.gather(
+    fn learn(&mut self, fetched: &Fetched, s: &mut Session) -> Result<()> {
+        s.fixed_states.gather(
             &fetched.batch,
             self.config.laser.max_range,
             self.agent.is_continuous(),
         );
-        let out = timed(&mut period.spent.update, || self.update(&fetched.batch));
-        timed(&mut period.spent.priorities, || {
-            self.send_priorities(priorities, &fetched.batch.keys, &out)
+        let out = timed(&mut s.period.spent.update, || self.update(&fetched.batch));
+        timed(&mut s.period.spent.priorities, || {
+            self.send_priorities(&s.ports.priorities, &fetched.batch.keys, &out)
         })?;
-        period.add(&out);
+        s.period.add(&out);
         Ok(())
     }
 
     /// Ends the report period and starts the next: the ended one's record goes to the
-    /// metrics, the plots and the status service. `clock`: when the learner started, and how
-    /// long it has waited for data.
-    fn report(
-        &mut self,
-        period: &mut Period,
-        replay: &ReplayStats,
-        fixed: &FixedStates,
-        clock: (Instant, Duration),
-        records: &mut Records,
-        status: &Publisher<Ipc, LearnerStatus, ()>,
-    ) -> Result<()> {
+    /// metrics, the plots and the status service.
+    fn report(&mut self, s: &mut Session) -> Result<()> {
         // The next period starts now and holds the report's own time.
         let started = Instant::now();
-        let mut ended = std::mem::replace(period, Period::new());
-        let record = self.learner_record(&mut ended, replay, fixed, clock.0, clock.1);
-        records.plots.add_learner(&record);
-        self.send_status(status, &record);
-        records.metrics.write(&Record::Learner(Box::new(record)))?;
-        records.metrics.flush()?;
-        period.spent.records += started.elapsed();
+        let mut ended = std::mem::replace(&mut s.period, Period::new());
+        let record = self.learner_record(
+            &mut ended,
+            &s.replay,
+            &s.fixed_states,
+            s.started,
+            s.data_wait,
+        );
+        s.records.plots.add_learner(&record);
+        self.send_status(&s.ports.status, &record);
+        s.records
+            .metrics
+            .write(&Record::Learner(Box::new(record)))?;
+        s.records.metrics.flush()?;
+        s.period.spent.records += started.elapsed();
         Ok(())
     }
 
@@ -635,6 +620,132 @@ impl FixedStates {
             let (scans, states) = std::mem::take(&mut self.gathering).into_iter().unzip();
             self.near_goal = Some((Tensor::cat(scans, 0), Tensor::cat(states, 0)));
         }
+    }
+}
+
+/// How often the weights publisher connects to subscribers that came since.
+const CONNECT_PERIOD: Duration = Duration::from_millis(50);
+
+/// The services the learner's loop speaks on.
+struct Ports {
+    weights: Publisher<Ipc, [f32], WeightsHeader>,
+    priorities: Publisher<Ipc, [PriorityUpdate], ()>,
+    status: Publisher<Ipc, LearnerStatus, ()>,
+    episodes: Subscriber<Ipc, EpisodeStats, ()>,
+    replay_stats: Subscriber<Ipc, ReplayStats, ()>,
+    evaluations: Subscriber<Ipc, EvaluationResult, ()>,
+}
+
+impl Ports {
+    /// Opens them on `node`, the weights publisher for `weights_len` parameters.
+    fn open(
+        node: &Node<Ipc>,
+        ns: &RunNamespace,
+        config: &Config,
+        weights_len: usize,
+    ) -> Result<Self> {
+        Ok(Self {
+            weights: services::WEIGHTS
+                .open(node, ns, config)?
+                .publisher_builder()
+                .initial_max_slice_len(weights_len)
+                .create()
+                .context("publishing weights")?,
+            priorities: services::PRIORITIES
+                .open(node, ns, config)?
+                .publisher_builder()
+                .initial_max_slice_len(MAX_PRIORITY_UPDATES)
+                .create()
+                .context("publishing priorities")?,
+            status: services::LEARNER_STATUS
+                .open(node, ns, config)?
+                .publisher_builder()
+                .create()
+                .context("publishing learner status")?,
+            episodes: services::EPISODES
+                .open(node, ns, config)?
+                .subscriber_builder()
+                .create()
+                .context("subscribing to episodes")?,
+            replay_stats: services::REPLAY_STATS
+                .open(node, ns, config)?
+                .subscriber_builder()
+                .create()
+                .context("subscribing to replay stats")?,
+            evaluations: services::EVALUATIONS
+                .open(node, ns, config)?
+                .subscriber_builder()
+                .create()
+                .context("subscribing to evaluations")?,
+        })
+    }
+}
+
+/// What the learner's loop keeps from one step to the next.
+struct Session {
+    ports: Ports,
+    pipeline: Pipeline,
+    records: Records,
+    period: Period,
+    /// The replay server's newest counters.
+    replay: ReplayStats,
+    fixed_states: FixedStates,
+    /// Finished episodes not yet recorded.
+    pending_episodes: Vec<EpisodeStats>,
+    started: Instant,
+    /// Time spent waiting for batches since the start.
+    data_wait: Duration,
+    connect: Every,
+    plot: Every,
+    /// `learner.checkpoint_seconds`, if set.
+    checkpoint_clock: Option<Every>,
+}
+
+impl Session {
+    /// Counts `wait` spent waiting for a batch.
+    fn waited(&mut self, wait: Duration) {
+        self.data_wait += wait;
+        self.period.spent.data_wait += wait;
+    }
+}
+
+/// Whether the learner's loop goes on.
+enum Flow {
+    Continue,
+    Stop,
+}
+
+/// The clock of a periodic task.
+struct Every {
+    period: Duration,
+    last: Instant,
+}
+
+impl Every {
+    fn new(period: Duration) -> Self {
+        Self {
+            period,
+            last: Instant::now(),
+        }
+    }
+
+    /// Whether the period has passed since the task last ran.
+    fn passed(&self) -> bool {
+        self.last.elapsed() >= self.period
+    }
+
+    /// The task ran now.
+    fn restart(&mut self) {
+        self.last = Instant::now();
+    }
+
+    /// Whether the task is due; if it is, it counts as run now.
+    fn due(&mut self) -> bool {
+        let due = self.passed();
+        if due {
+            self.restart();
+        }
+        due
     }
 }
 
