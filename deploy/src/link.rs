@@ -31,6 +31,7 @@ use std::collections::HashMap;
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
 use std::ops::Range;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::time::{Duration, Instant};
 
@@ -41,12 +42,16 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{PortFactory as _, ZeroCopySend};
 use throng_shared::Stop;
 use throng_shared::config::Config;
+use throng_shared::logging::ExtraLayer;
 use throng_shared::run::{LinkReport, Role, RunDir};
 use throng_shared::services::{self, Ipc, RunNamespace};
 use throng_shared::wire::{self, WeightsHeader};
+use tracing_subscriber::Layer;
+use tracing_subscriber::filter::Targets;
 use zenoh::Wait;
 use zenoh::bytes::ZBytes;
 use zenoh::qos::CongestionControl;
+
 use zenoh::sample::Sample;
 
 use crate::keys::{self, ActorHost, HostFile, HostKeys};
@@ -66,6 +71,44 @@ const DRAIN: Duration = Duration::from_millis(500);
 const INBOX: usize = 4;
 /// How long a publication toward a remote host may wait for a stopping host's actors.
 const STOP_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// TLS handshakes this process's listener refused. Zenoh tells the application nothing of them
+/// (eclipse-zenoh/zenoh#2712): its TLS link logs each as a warning, which
+/// [`refused_handshakes_layer`] counts.
+static REFUSED_HANDSHAKES: AtomicU64 = AtomicU64::new(0);
+
+/// What Zenoh 1.10.2's TLS listener logs when an accept fails, a refused handshake above all
+/// (file descriptors running out would count too).
+const REFUSED_ACCEPT: &str = "Hint: increase the system open file limit";
+
+/// A layer of the log that counts the refused handshakes (install it with
+/// `throng_shared::logging::init_with`).
+pub fn refused_handshakes_layer() -> ExtraLayer {
+    struct Count;
+    struct Refused(bool);
+    impl tracing::field::Visit for Refused {
+        fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn Debug) {
+            if field.name() == "message" {
+                self.0 |= format!("{value:?}").contains(REFUSED_ACCEPT);
+            }
+        }
+    }
+    impl<S: tracing::Subscriber> Layer<S> for Count {
+        fn on_event(
+            &self,
+            event: &tracing::Event<'_>,
+            _: tracing_subscriber::layer::Context<'_, S>,
+        ) {
+            let mut refused = Refused(false);
+            event.record(&mut refused);
+            if refused.0 {
+                REFUSED_HANDSHAKES.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+    let targets = Targets::new().with_target("zenoh_link_tls::unicast", tracing::Level::WARN);
+    Count.with_filter(targets).boxed()
+}
 
 /// Which side of the Zenoh connection this host is.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -354,6 +397,7 @@ pub fn run(
         .close()
         .wait()
         .map_err(|e| anyhow!("closing the Zenoh session: {e}"))?;
+    report.refused_handshakes = REFUSED_HANDSHAKES.load(Ordering::Relaxed);
     if let Err(e) = run_dir.write_report(Role::Link, &report) {
         tracing::warn!("cannot write the link's report: {e}");
     }

@@ -21,7 +21,8 @@ fn process_stop() -> Result<Stop> {
 }
 
 fn main() {
-    throng_shared::logging::init("supervisor");
+    let refusals = throng_deploy::link::refused_handshakes_layer();
+    throng_shared::logging::init_with("supervisor", vec![refusals]);
     match run(Cli::parse()) {
         Ok(code) => std::process::exit(code),
         Err(e) => {

@@ -611,8 +611,13 @@ fn print_summary(
     if let Some((_, security, _)) = launch.bridge() {
         let refused = read::<LinkReport>(run_dir, Role::Link).map_or(String::new(), |r| {
             format!(
-                "; {} messages carried, refused: {} for others' actor ids, {} forged and {} replayed weights, {} malformed",
-                r.delivered, r.foreign_actor_ids, r.forged_weights, r.stale_weights, r.malformed
+                "; {} messages carried, refused: {} handshakes, {} for others' actor ids, {} forged and {} replayed weights, {} malformed",
+                r.delivered,
+                r.refused_handshakes,
+                r.foreign_actor_ids,
+                r.forged_weights,
+                r.stale_weights,
+                r.malformed
             )
         });
         println!("  link: {}{refused}", security.describe());

@@ -247,6 +247,12 @@ fn remote_actors_deliver_every_transition_and_uninvited_peers_are_refused() {
     let learner_link: LinkReport = main.report(Role::Link);
     let actor_link: LinkReport = host.report(Role::Link);
     assert!(learner_link.secure && actor_link.secure);
+    // The peers without a certificate of the run's CA (each tries again while it runs).
+    assert!(
+        learner_link.refused_handshakes >= 2,
+        "refused handshakes counted: {}",
+        learner_link.refused_handshakes
+    );
     assert_eq!(
         (learner_link.foreign_actor_ids, learner_link.malformed),
         (foreign, 0),

@@ -112,6 +112,10 @@ pub struct LinkReport {
     pub forged_weights: u64,
     /// Actor host: weights sealed before weights already taken (replays).
     pub stale_weights: u64,
+    /// Learner host: TLS handshakes its listener refused (peers without a certificate of the
+    /// run's CA), as Zenoh logged them.
+    #[serde(default)]
+    pub refused_handshakes: u64,
 }
 
 impl Report for ActorReport {}
