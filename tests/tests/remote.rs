@@ -14,6 +14,7 @@ use throng_deploy::keys::HostKeys;
 use throng_deploy::link::{Endpoint, Security};
 use throng_shared::run::{ActorReport, LinkReport, Record, ReplayReport, Role, RunDir};
 use throng_shared::services::{self, RunNamespace};
+use throng_shared::wire::TRANSITIONS_PER_BATCH;
 use throng_tests::{Proc, SMALL, TestRun, bin_dir, wait_until};
 use zenoh::Wait;
 
@@ -485,9 +486,10 @@ fn the_run_goes_on_through_a_cut_connection_a_killed_bridge_and_a_killed_actor_h
     );
     // What one killed actor process can have had under way: its retry buffer, the bridge's
     // subscriber buffer and inbox, and Zenoh's queues; a few batches of 32 transitions each.
-    let transitions_buffer = 64;
+    let config = throng_shared::config::Config::load(Some(&host.config), &[]).expect("the config");
+    let batches = 2 * config.services.transitions_buffer as u64;
     assert!(
-        at_kill <= 2 * transitions_buffer * 32,
+        at_kill <= batches * TRANSITIONS_PER_BATCH as u64,
         "{at_kill} transitions lost at the end of killed processes\n{}",
         learner.log_text()
     );
