@@ -25,6 +25,19 @@ pub const FRAMES: usize = 3;
 /// fine near the goal, where the distance feature barely changes), and the body-frame velocity
 /// (v_x, v_y, ω) in units of its limits.
 pub const STATE_DIM: usize = 8;
+
+/// Where each feature sits in [`Observation::state`]: the one layout the simulator writes and
+/// the learner's task reads.
+pub mod state {
+    /// The goal distance over the laser's range.
+    pub const GOAL_DISTANCE: usize = 0;
+    /// The goal bearing's cos and sin, at this index and the next.
+    pub const GOAL_BEARING: usize = 1;
+    /// The goal vector in the robot frame, its length clipped to 1 m (x, y).
+    pub const NEAR_GOAL: usize = 3;
+    /// The body-frame velocity (v_x, v_y, ω) over its limits.
+    pub const VELOCITY: usize = 5;
+}
 /// Length of a continuous command (v_x, v_y, ω), in units of the robot's limits.
 pub const ACTION_DIM: usize = 3;
 /// Transitions in one `transitions` message.

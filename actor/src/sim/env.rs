@@ -19,7 +19,7 @@ use crate::sim::scenario::Scenario;
 use throng_shared::config::{Config, RewardConfig};
 use throng_shared::run::DISCOMFORT_DISTANCE;
 use throng_shared::seed::{Rng, mix64};
-use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM};
+use throng_shared::wire::{FRAMES, MAX_BEAMS, Observation, Outcome, STATE_DIM, state};
 
 /// What one step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -474,16 +474,15 @@ impl Env {
         // The goal vector clipped to 1 m: near the goal, where arriving is decided, it moves by
         // the metre while distance / max range moves by the tenth of one.
         let near = distance.min(1.0);
-        self.observation.state = [
-            (distance / self.laser.max_range()) as f32,
-            cos as f32,
-            sin as f32,
-            (cos * near) as f32,
-            (sin * near) as f32,
-            (v.vx / limits.max_speed) as f32,
-            (v.vy / limits.max_speed) as f32,
-            turn as f32,
-        ];
+        let s = &mut self.observation.state;
+        s[state::GOAL_DISTANCE] = (distance / self.laser.max_range()) as f32;
+        s[state::GOAL_BEARING] = cos as f32;
+        s[state::GOAL_BEARING + 1] = sin as f32;
+        s[state::NEAR_GOAL] = (cos * near) as f32;
+        s[state::NEAR_GOAL + 1] = (sin * near) as f32;
+        s[state::VELOCITY] = (v.vx / limits.max_speed) as f32;
+        s[state::VELOCITY + 1] = (v.vy / limits.max_speed) as f32;
+        s[state::VELOCITY + 2] = turn as f32;
     }
 }
 

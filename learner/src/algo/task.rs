@@ -1,9 +1,10 @@
-//! The task as the learner sees it: the one file of the learner that knows the reward and the
-//! state's layout (the distance to the waypoint first, then the goal bearing).
+//! The task as the learner sees it: the one file of the learner that knows the reward and reads
+//! the state (through its layout, `throng_shared::wire::state`).
 
 use burn::prelude::*;
 
 use throng_shared::config::Config;
+use throng_shared::wire::state as layout;
 
 /// The most a return from a state can pay (`ddpg.return_cap`), from the distance d left to the
 /// waypoint alone. The robot covers at most v = max_speed · step_time per control step, so it
@@ -30,7 +31,7 @@ pub struct ReturnCap {
     /// The farthest the robot gets in one control step, m.
     step: f64,
     goal_tolerance: f64,
-    /// The state's first entry is the distance over the laser's range.
+    /// The state's goal distance is over the laser's range.
     max_range: f64,
 }
 
@@ -70,7 +71,7 @@ impl ReturnCap {
     /// `next_q` `[B, 1]`, each row capped at the most a return from that row of `next_state`
     /// `[B, STATE_DIM]` can pay.
     pub fn apply(&self, next_q: Tensor<2>, next_state: Tensor<2>) -> Tensor<2> {
-        let distance = next_state.narrow(1, 0, 1);
+        let distance = next_state.narrow(1, layout::GOAL_DISTANCE, 1);
         let device = distance.device();
         let caps: Vec<f32> = distance
             .into_data()
@@ -90,10 +91,9 @@ pub fn capped(cap: Option<ReturnCap>, next_q: Tensor<2>, next_state: Tensor<2>) 
     }
 }
 
-/// The goal bearing (cos, sin) of each state of `state` `[B, STATE_DIM]`: its second and third
-/// entries, `[B, 2]`.
+/// The goal bearing (cos, sin) of each state of `state` `[B, STATE_DIM]`, `[B, 2]`.
 pub fn goal_bearing(state: Tensor<2>) -> Tensor<2> {
-    state.narrow(1, 1, 2)
+    state.narrow(1, layout::GOAL_BEARING, 2)
 }
 
 #[cfg(test)]
