@@ -12,6 +12,8 @@ use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use iceoryx2::node::Node;
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 
@@ -21,6 +23,7 @@ use crate::table::{Sampled, Table};
 use crate::validate::Validator;
 use throng_shared::backoff::Backoff;
 use throng_shared::config::Config;
+use throng_shared::periodic::Every;
 use throng_shared::run::{Role, RunDir};
 use throng_shared::seed::{Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, MAX_SAMPLE_BATCH, RunNamespace};
@@ -340,79 +343,21 @@ impl ReplayServer {
     pub fn run(mut self, ns: &RunNamespace, stop: &Stop) -> Result<ReplayStats> {
         let node = ns.node(&Role::ReplayServer.to_string())?;
         let _janitor = Janitor::spawn(ns, "replay-janitor", Duration::from_millis(100));
-        let transitions = (0..self.actors)
-            .map(|a| services::open_transitions(&node, ns, &self.config, a))
-            .collect::<Result<Vec<_>, _>>()?;
-        let subscribers = transitions
-            .iter()
-            .map(|t| {
-                t.subscriber_builder()
-                    .buffer_size(self.config.services.transitions_buffer)
-                    .create()
-            })
-            .collect::<Result<Vec<_>, _>>()
-            .context("subscribing to transitions")?;
-        let sample_service = services::open_sample(&node, ns, &self.config)?;
-        let server = sample_service
-            .server_builder()
-            .initial_max_slice_len(MAX_SAMPLE_BATCH)
-            .create()
-            .context("serving sample requests")?;
-        let priorities = services::PRIORITIES
-            .open(&node, ns, &self.config)?
-            .subscriber_builder()
-            .create()
-            .context("subscribing to priorities")?;
-        let stats_publisher = services::REPLAY_STATS
-            .open(&node, ns, &self.config)?
-            .publisher_builder()
-            .create()
-            .context("publishing replay stats")?;
+        let ports = Ports::open(&node, ns, &self.config, self.actors)?;
         tracing::info!(capacity = self.config.replay.capacity, table = ?self.config.replay.table, "serving");
-
         let mut writer = SnapshotWriter::new(self.run_dir.replay_dir());
-        let snapshot_every = Duration::from_secs_f64(self.config.replay.snapshot_interval);
-        let mut last_snapshot = Instant::now();
-        let mut last_stats = Instant::now();
-        let mut last_log = Instant::now();
-        let mut turn = Instant::now();
+        let mut clocks = Clocks {
+            stats: Every::new(Duration::from_millis(100)),
+            log: Every::new(Duration::from_secs(10)),
+            snapshot: Every::new(Duration::from_secs_f64(
+                self.config.replay.snapshot_interval,
+            )),
+            turn: Instant::now(),
+        };
         let mut idle = IDLE;
-        loop {
-            if stop.requested() {
-                break;
-            }
-            let mut worked = self.drain_priorities(&priorities)?;
-            worked |= self.serve(&server)?;
-            let held_back = !self.limiter.can_insert(TRANSITIONS_PER_BATCH);
-            worked |= self.ingest(&subscribers)?;
-            let now = Instant::now();
-            if held_back {
-                self.stats.insert_wait += (now - turn).as_secs_f64();
-            }
-            turn = now;
-            if now - last_stats >= Duration::from_millis(100) {
-                last_stats = now;
-                let _ = stats_publisher.send_copy(self.stats());
-            }
-            if now - last_log >= Duration::from_secs(10) {
-                last_log = now;
-                let s = self.stats();
-                tracing::info!(
-                    size = s.size,
-                    inserted = s.inserted,
-                    sampled = s.sampled,
-                    lost = s.lost,
-                    "progress"
-                );
-            }
-            if self.config.replay.snapshot
-                && self.config.replay.snapshot_interval > 0.0
-                && now - last_snapshot >= snapshot_every
-                && !writer.busy()
-            {
-                last_snapshot = now;
-                writer.start(self.snapshot_state());
-            }
+        while !stop.requested() {
+            let mut worked = self.turn(&ports, &mut clocks)?;
+            self.periodic(&ports, &mut clocks, &mut writer);
             worked |= writer.poll();
             if worked {
                 idle.reset();
@@ -420,9 +365,59 @@ impl ReplayServer {
                 idle.sleep();
             }
         }
-        // Whatever is still buffered is taken in before the final snapshot, so that nothing the
-        // actors managed to send is lost at a clean shutdown.
-        while self.drain_transitions(&subscribers)? {}
+        self.finish(&ports.transitions, writer)
+    }
+
+    /// One turn of the loop: the learner's priorities, its sample requests, then the actors'
+    /// batches (the time the rate limiter held them back counted). Returns whether anything
+    /// was done.
+    fn turn(&mut self, ports: &Ports, clocks: &mut Clocks) -> Result<bool> {
+        let mut worked = self.drain_priorities(&ports.priorities)?;
+        worked |= self.serve(&ports.sample)?;
+        let held_back = !self.limiter.can_insert(TRANSITIONS_PER_BATCH);
+        worked |= self.ingest(&ports.transitions)?;
+        let now = Instant::now();
+        if held_back {
+            self.stats.insert_wait += (now - clocks.turn).as_secs_f64();
+        }
+        clocks.turn = now;
+        Ok(worked)
+    }
+
+    /// What is due: the stats published, a progress line, a snapshot started.
+    fn periodic(&self, ports: &Ports, clocks: &mut Clocks, writer: &mut SnapshotWriter) {
+        if clocks.stats.due() {
+            let _ = ports.stats.send_copy(self.stats());
+        }
+        if clocks.log.due() {
+            let s = self.stats();
+            tracing::info!(
+                size = s.size,
+                inserted = s.inserted,
+                sampled = s.sampled,
+                lost = s.lost,
+                "progress"
+            );
+        }
+        let replay = &self.config.replay;
+        if replay.snapshot
+            && replay.snapshot_interval > 0.0
+            && clocks.snapshot.passed()
+            && !writer.busy()
+        {
+            clocks.snapshot.restart();
+            writer.start(self.snapshot_state());
+        }
+    }
+
+    /// After the loop: what is still buffered taken in (nothing the actors managed to send is
+    /// lost at a clean shutdown), the final snapshot, the report.
+    fn finish(
+        mut self,
+        transitions: &[Subscriber<Ipc, TransitionBatch, ()>],
+        mut writer: SnapshotWriter,
+    ) -> Result<ReplayStats> {
+        while self.drain_transitions(transitions)? {}
         let stats = self.stats();
         if self.config.replay.snapshot {
             writer.wait();
@@ -533,4 +528,56 @@ impl ReplayServer {
         }
         Ok(any)
     }
+}
+
+/// The services the replay server speaks on.
+struct Ports {
+    /// `transitions/<actor>` of every actor, in actor order.
+    transitions: Vec<Subscriber<Ipc, TransitionBatch, ()>>,
+    sample: Server<Ipc, SampleRequest, (), [SampledTransition], SampleResponseHeader>,
+    priorities: Subscriber<Ipc, [PriorityUpdate], ()>,
+    stats: Publisher<Ipc, ReplayStats, ()>,
+}
+
+impl Ports {
+    /// Opens them on `node` for `actors` actors.
+    fn open(node: &Node<Ipc>, ns: &RunNamespace, config: &Config, actors: u32) -> Result<Self> {
+        let transitions = (0..actors)
+            .map(|a| services::open_transitions(node, ns, config, a))
+            .collect::<Result<Vec<_>, _>>()?
+            .iter()
+            .map(|t| {
+                t.subscriber_builder()
+                    .buffer_size(config.services.transitions_buffer)
+                    .create()
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .context("subscribing to transitions")?;
+        Ok(Self {
+            transitions,
+            sample: services::open_sample(node, ns, config)?
+                .server_builder()
+                .initial_max_slice_len(MAX_SAMPLE_BATCH)
+                .create()
+                .context("serving sample requests")?,
+            priorities: services::PRIORITIES
+                .open(node, ns, config)?
+                .subscriber_builder()
+                .create()
+                .context("subscribing to priorities")?,
+            stats: services::REPLAY_STATS
+                .open(node, ns, config)?
+                .publisher_builder()
+                .create()
+                .context("publishing replay stats")?,
+        })
+    }
+}
+
+/// The loop's clocks: its periodic tasks, and when its last turn ended.
+struct Clocks {
+    stats: Every,
+    log: Every,
+    snapshot: Every,
+    turn: Instant,
 }

@@ -8,7 +8,8 @@
 //!   checks, its embedded defaults, and the `--config`/`--set`/`--seed` options of every binary.
 //! - [`seed`]: seed derivation from the run seed and the [`Rng`] every process uses.
 //! - [`checksum`]: the checksum of weights, checkpoints and snapshots.
-//! - [`backoff`]: the sleeps of every poll loop, short at first and doubling while idle.
+//! - [`backoff`]: the sleeps of every poll loop, short at first and doubling while idle;
+//!   [`periodic`]: the clocks of its periodic tasks.
 //! - [`run`]: the files a run leaves (roles, reports, metrics records, checkpoint layout),
 //!   and crash-safe writes.
 //! - [`stop`]: the one stop signal every process's loops and threads check.
@@ -23,6 +24,7 @@ pub mod backoff;
 pub mod checksum;
 pub mod config;
 pub mod logging;
+pub mod periodic;
 #[cfg(feature = "plot")]
 pub mod plot;
 pub mod run;

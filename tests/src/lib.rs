@@ -125,10 +125,28 @@ impl TestRun {
     /// Whether actor `actor` of this run, since its last start, has waited for weights and
     /// then begun acting (its log holds both, in that order).
     pub fn actor_acts(&self, actor: u32) -> bool {
-        let log = std::fs::read_to_string(self.run_dir().join(format!("logs/actor-{actor}.log")))
-            .unwrap_or_default();
-        log.rfind("waiting for weights")
-            .is_some_and(|start| log[start..].contains("acting"))
+        self.actor_acts_after(actor, 0)
+    }
+
+    /// How many times actor `actor`'s processes have started (each logs that it waits for
+    /// weights); a restarted actor's process appends to its predecessor's log.
+    pub fn actor_starts(&self, actor: u32) -> usize {
+        self.actor_log(actor).matches("waiting for weights").count()
+    }
+
+    /// Whether a process of actor `actor` started after the first `starts` and has acted, as
+    /// [`TestRun::actor_acts`] for the newest process.
+    pub fn actor_acts_after(&self, actor: u32, starts: usize) -> bool {
+        let log = self.actor_log(actor);
+        log.matches("waiting for weights").count() > starts
+            && log
+                .rfind("waiting for weights")
+                .is_some_and(|start| log[start..].contains("acting"))
+    }
+
+    fn actor_log(&self, actor: u32) -> String {
+        std::fs::read_to_string(self.run_dir().join(format!("logs/actor-{actor}.log")))
+            .unwrap_or_default()
     }
 
     /// The records of `metrics.jsonl` (none before the learner writes it; a line cut short

@@ -78,6 +78,7 @@ fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
         sup.log_text()
     );
     let old = pids(&run)["actor-0"].as_u64().expect("actor-0 pid");
+    let starts = run.actor_starts(0);
     kill9(old);
     let killed = Instant::now();
     assert!(
@@ -94,7 +95,7 @@ fn a_killed_actor_is_restarted_quickly_and_waits_for_weights() {
     );
     // The restarted actor waits for weights before acting: it logs both, in that order.
     assert!(
-        wait_until(Duration::from_secs(120), || run.actor_acts(0)),
+        wait_until(Duration::from_secs(120), || run.actor_acts_after(0, starts)),
         "{}",
         log_of(&run, "actor-0")
     );
@@ -484,12 +485,13 @@ fn ending_a_run_leaves_a_run_whose_id_extends_its_id_alone() {
     );
     // The second run still works: a killed actor comes back and delivers again.
     let old = pids(&second)["actor-0"].as_u64().expect("actor-0 pid");
+    let starts = second.actor_starts(0);
     kill9(old);
     assert!(wait_until(Duration::from_secs(30), || {
         pids(&second)["actor-0"].as_u64().is_some_and(|p| p != old)
     }));
     assert!(wait_until(Duration::from_secs(120), || {
-        second.actor_acts(0)
+        second.actor_acts_after(0, starts)
     }));
     let before = updates(&second);
     assert!(wait_until(Duration::from_secs(120), || updates(&second) >= before + 40));

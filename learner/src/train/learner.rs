@@ -28,6 +28,7 @@ use crate::train::plots::Plots;
 use crate::train::sampling::{Delivery, Demand, Fetched, Pipeline};
 use throng_networks::weights::{self, PolicyFile, Publication};
 use throng_shared::config::Config;
+use throng_shared::periodic::Every;
 use throng_shared::run::checkpoint::POLICY_FILE;
 use throng_shared::run::{
     LearnerRecord, LearnerReport, Record, Role, RunDir, TimeShares, WallClock,
@@ -713,40 +714,6 @@ impl Session {
 enum Flow {
     Continue,
     Stop,
-}
-
-/// The clock of a periodic task.
-struct Every {
-    period: Duration,
-    last: Instant,
-}
-
-impl Every {
-    fn new(period: Duration) -> Self {
-        Self {
-            period,
-            last: Instant::now(),
-        }
-    }
-
-    /// Whether the period has passed since the task last ran.
-    fn passed(&self) -> bool {
-        self.last.elapsed() >= self.period
-    }
-
-    /// The task ran now.
-    fn restart(&mut self) {
-        self.last = Instant::now();
-    }
-
-    /// Whether the task is due; if it is, it counts as run now.
-    fn due(&mut self) -> bool {
-        let due = self.passed();
-        if due {
-            self.restart();
-        }
-        due
-    }
 }
 
 /// What the loop writes as it goes: `metrics.jsonl` and the learning curves.
