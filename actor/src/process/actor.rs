@@ -37,8 +37,8 @@ use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
 use throng_shared::stop::Stop;
 use throng_shared::wire::{
-    ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Transition,
-    TransitionBatch, WeightsHeader,
+    ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Outcome,
+    Transition, TransitionBatch, WeightsHeader,
 };
 
 /// What the actor chose for one environment's step.
@@ -289,120 +289,169 @@ impl Actor {
         }
         self.network
             .forward(&self.batch, &self.device, &mut self.outputs);
-        let width = self.outputs.len() / self.envs.len();
+        // The network's rows are read while the environments step: taken out, not copied.
+        let outputs = std::mem::take(&mut self.outputs);
+        let result = self.step_each(&outputs, sender, episodes);
+        self.outputs = outputs;
+        result
+    }
+
+    /// Each environment's action chosen from its row of `outputs`, its step taken, and its
+    /// episode, if it ended, reported and restarted.
+    fn step_each(
+        &mut self,
+        outputs: &[f32],
+        sender: &mut TransitionSender,
+        episodes: &Publisher<Ipc, EpisodeStats, ()>,
+    ) -> Result<()> {
+        let width = outputs.len() / self.envs.len();
+        // One σ for the whole vector step (it decays with the env steps counted below).
         let sigma = self.noise_sigma();
-        let initial_priorities = self.config.actor.initial_priorities;
-        let (theta, noise_kind) = (self.config.ddpg.ou_theta, self.config.ddpg.noise);
-
         for i in 0..self.envs.len() {
-            let row = &self.outputs[i * width..(i + 1) * width];
-            let (command, action_index, q_taken) = match &self.network {
-                LearnedNetwork::Q(_, grid) => {
-                    let max_q = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    for (mut t, q) in self.awaiting[i].drain(..) {
-                        t.priority = (t.reward + t.discount * max_q - q).abs().min(MAX_PRIORITY);
-                        sender.push(t, self.version, self.round)?;
-                    }
-                    let epsilon = self.epsilon(i);
-                    let rng = &mut self.explore_rng[i];
-                    let index = if rng.chance(epsilon) {
-                        rng.below(grid.len() as u64) as usize
-                    } else {
-                        argmax(row)
-                    };
-                    (grid.command(index), index as u32, row[index])
-                }
-                LearnedNetwork::Policy(_) if self.demonstrating[i] => {
-                    // Through the action space and back, so that the command is exactly the
-                    // transition's (projected) action.
-                    let action = self
-                        .demonstrator
-                        .act(&self.envs[i])
-                        .normalized(&self.config.robot);
-                    (
-                        Command::from_normalized(&action, &self.config.robot),
-                        NO_ACTION_INDEX,
-                        0.0,
-                    )
-                }
-                LearnedNetwork::Policy(_) => {
-                    let action = self.noise[i].perturb(
-                        &row[..width],
-                        noise_kind,
-                        sigma,
-                        theta,
-                        &mut self.explore_rng[i],
-                    );
-                    // The transition stores `command.normalized`: exactly this action.
-                    (
-                        Command::from_normalized(&action, &self.config.robot),
-                        NO_ACTION_INDEX,
-                        0.0,
-                    )
-                }
-            };
-
-            let discrete = action_index != NO_ACTION_INDEX;
-            let (awaiting, version, round) = (&mut self.awaiting[i], self.version, self.round);
-            let mut send_error = None;
-            let taken = ActionTaken {
-                command,
-                action_index,
-                q_taken,
-            };
-            let result = step_env(
-                &mut self.envs[i],
-                &mut self.nstep[i],
-                taken,
-                &self.config.robot,
-                |mut t, q, ended| {
-                    if !(discrete && initial_priorities) {
-                        t.priority = NO_PRIORITY;
-                    } else if t.discount == 0.0 {
-                        t.priority = (t.reward - q).abs().min(MAX_PRIORITY);
-                    } else if !ended {
-                        awaiting.push((t, q));
-                        return;
-                    }
-                    // A timeout's last state is never fed to the network: the replay server
-                    // gives those transitions its current maximum priority.
-                    if let Err(e) = sender.push(t, version, round) {
-                        send_error.get_or_insert(e);
-                    }
-                },
-            );
-            self.report.env_steps += 1;
-            if let Some(e) = send_error {
-                return Err(e);
-            }
-
-            if let Some(outcome) = result.outcome {
-                let s = *self.envs[i].summary();
-                self.report.episodes += 1;
-                if outcome == throng_shared::wire::Outcome::Success {
-                    self.report.successes += 1;
-                }
-                let stats = EpisodeStats {
-                    actor_id: self.identity.actor_id,
-                    env_id: i as u32,
-                    episode: self.episode[i],
-                    policy_version: self.version,
-                    outcome: outcome as u32,
-                    steps: s.steps,
-                    total_reward: s.total_reward as f32,
-                    duration: (f64::from(s.steps) * self.config.episode.step_time) as f32,
-                    path_length: s.path_length as f32,
-                    min_gap: s.min_gap.min(self.config.laser.max_range) as f32,
-                    discomfort_steps: s.discomfort_steps,
-                    pedestrians: s.pedestrians,
-                    exploration: self.exploration(i) as f32,
-                    round: self.round as u32,
-                };
-                services::send_retrying(episodes, &stats).context("publishing an episode")?;
-                self.episode[i] += 1;
-                self.start_episode(i);
+            let row = &outputs[i * width..(i + 1) * width];
+            let taken = self.choose(i, row, sigma, sender)?;
+            if let Some(outcome) = self.step_one(i, taken, sender)? {
+                self.end_episode(i, outcome, episodes)?;
             }
         }
+        Ok(())
+    }
+
+    /// Environment `i`'s action from its network output `row`: ε-greedy over the Q-values
+    /// (sending first the transitions that waited for max Q(s', ·), their priority now known),
+    /// a demonstration, or μ(s) with noise of scale `sigma`.
+    fn choose(
+        &mut self,
+        i: usize,
+        row: &[f32],
+        sigma: f64,
+        sender: &mut TransitionSender,
+    ) -> Result<ActionTaken> {
+        let (command, action_index, q_taken) = match &self.network {
+            LearnedNetwork::Q(_, grid) => {
+                let max_q = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                for (mut t, q) in self.awaiting[i].drain(..) {
+                    t.priority = (t.reward + t.discount * max_q - q).abs().min(MAX_PRIORITY);
+                    sender.push(t, self.version, self.round)?;
+                }
+                let epsilon = self.epsilon(i);
+                let rng = &mut self.explore_rng[i];
+                let index = if rng.chance(epsilon) {
+                    rng.below(grid.len() as u64) as usize
+                } else {
+                    argmax(row)
+                };
+                (grid.command(index), index as u32, row[index])
+            }
+            LearnedNetwork::Policy(_) if self.demonstrating[i] => {
+                // Through the action space and back, so that the command is exactly the
+                // transition's (projected) action.
+                let action = self
+                    .demonstrator
+                    .act(&self.envs[i])
+                    .normalized(&self.config.robot);
+                (
+                    Command::from_normalized(&action, &self.config.robot),
+                    NO_ACTION_INDEX,
+                    0.0,
+                )
+            }
+            LearnedNetwork::Policy(_) => {
+                let ddpg = &self.config.ddpg;
+                let action = self.noise[i].perturb(
+                    row,
+                    ddpg.noise,
+                    sigma,
+                    ddpg.ou_theta,
+                    &mut self.explore_rng[i],
+                );
+                // The transition stores `command.normalized`: exactly this action.
+                (
+                    Command::from_normalized(&action, &self.config.robot),
+                    NO_ACTION_INDEX,
+                    0.0,
+                )
+            }
+        };
+        Ok(ActionTaken {
+            command,
+            action_index,
+            q_taken,
+        })
+    }
+
+    /// Environment `i`'s step with `taken`, its finished n-step transitions sent (or, for DQN
+    /// with initial priorities, held until the next step's Q-values give their priority).
+    /// Returns the episode's outcome if it ended.
+    fn step_one(
+        &mut self,
+        i: usize,
+        taken: ActionTaken,
+        sender: &mut TransitionSender,
+    ) -> Result<Option<Outcome>> {
+        let discrete = taken.action_index != NO_ACTION_INDEX;
+        let initial_priorities = self.config.actor.initial_priorities;
+        let (awaiting, version, round) = (&mut self.awaiting[i], self.version, self.round);
+        let mut send_error = None;
+        let result = step_env(
+            &mut self.envs[i],
+            &mut self.nstep[i],
+            taken,
+            &self.config.robot,
+            |mut t, q, ended| {
+                if !(discrete && initial_priorities) {
+                    t.priority = NO_PRIORITY;
+                } else if t.discount == 0.0 {
+                    t.priority = (t.reward - q).abs().min(MAX_PRIORITY);
+                } else if !ended {
+                    awaiting.push((t, q));
+                    return;
+                }
+                // A timeout's last state is never fed to the network: the replay server
+                // gives those transitions its current maximum priority.
+                if let Err(e) = sender.push(t, version, round) {
+                    send_error.get_or_insert(e);
+                }
+            },
+        );
+        self.report.env_steps += 1;
+        match send_error {
+            Some(e) => Err(e),
+            None => Ok(result.outcome),
+        }
+    }
+
+    /// Reports environment `i`'s finished episode (`outcome`) and starts its next.
+    fn end_episode(
+        &mut self,
+        i: usize,
+        outcome: Outcome,
+        episodes: &Publisher<Ipc, EpisodeStats, ()>,
+    ) -> Result<()> {
+        let s = *self.envs[i].summary();
+        self.report.episodes += 1;
+        if outcome == Outcome::Success {
+            self.report.successes += 1;
+        }
+        let stats = EpisodeStats {
+            actor_id: self.identity.actor_id,
+            env_id: i as u32,
+            episode: self.episode[i],
+            policy_version: self.version,
+            outcome: outcome as u32,
+            steps: s.steps,
+            total_reward: s.total_reward as f32,
+            duration: (f64::from(s.steps) * self.config.episode.step_time) as f32,
+            path_length: s.path_length as f32,
+            min_gap: s.min_gap.min(self.config.laser.max_range) as f32,
+            discomfort_steps: s.discomfort_steps,
+            pedestrians: s.pedestrians,
+            exploration: self.exploration(i) as f32,
+            round: self.round as u32,
+        };
+        services::send_retrying(episodes, &stats).context("publishing an episode")?;
+        self.episode[i] += 1;
+        self.start_episode(i);
         Ok(())
     }
 
