@@ -20,6 +20,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use burn::prelude::*;
+use iceoryx2::node::Node;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 
@@ -32,6 +33,7 @@ use crate::sim::robot::Command;
 use throng_networks::network::{ObservationBatch, device};
 use throng_networks::weights;
 use throng_shared::config::{Algorithm, Config, RobotConfig};
+use throng_shared::periodic::Every;
 use throng_shared::run::{ActorReport, CounterFile, Role, RunDir};
 use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
@@ -40,6 +42,15 @@ use throng_shared::wire::{
     ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Outcome,
     Transition, TransitionBatch, WeightsHeader,
 };
+
+/// The weights service's subscriber.
+type WeightsSubscriber = Subscriber<Ipc, [f32], WeightsHeader>;
+
+/// Whether the actor's loop goes on.
+enum Flow {
+    Continue,
+    Stop,
+}
 
 /// What the actor chose for one environment's step.
 #[derive(Debug, Clone, Copy)]
@@ -260,10 +271,7 @@ impl Actor {
     }
 
     /// Takes the newest weights waiting on `subscriber`, if any. Returns the round it closes.
-    fn poll_weights(
-        &mut self,
-        subscriber: &Subscriber<Ipc, [f32], WeightsHeader>,
-    ) -> Result<Option<u64>> {
+    fn poll_weights(&mut self, subscriber: &WeightsSubscriber) -> Result<Option<u64>> {
         let mut newest = None;
         while let Some(sample) = subscriber.receive().context("receiving weights")? {
             newest = Some(sample);
@@ -461,106 +469,23 @@ impl Actor {
         let name = Role::Actor(self.identity.actor_id).to_string();
         let node = ns.node(&name)?;
         let _janitor = Janitor::spawn(ns, &format!("{name}-janitor"), Duration::from_millis(50));
-        let transitions =
-            services::open_transitions(&node, ns, &self.config, self.identity.actor_id)?;
-        let timeout = Duration::from_secs_f64(self.config.services.send_timeout);
-        let publisher = services::transitions_publisher(&transitions, stop.clone(), timeout)?;
-        let weights_service = services::WEIGHTS.open(&node, ns, &self.config)?;
-        let weights_sub = weights_service
-            .subscriber_builder()
-            .create()
-            .context("subscribing to weights")?;
-        let episodes_service = services::EPISODES.open(&node, ns, &self.config)?;
-        let episodes = episodes_service
-            .publisher_builder()
-            .create()
-            .context("publishing episodes")?;
-        let staging = TransitionBatch::empty(self.identity.actor_id, self.identity.incarnation);
-        let counter_path = self
-            .run_dir
-            .sent_counter_file(self.identity.actor_id, std::process::id());
-        let sent_counter = CounterFile::create(&counter_path)
-            .with_context(|| format!("creating {}", counter_path.display()))?;
-        let mut sender = TransitionSender::new(
-            publisher,
-            transitions,
-            staging,
-            self.config.actor.retry_buffer,
-            sent_counter,
-        );
-
-        // Act only with the learner's weights: wait for the first version (history 1 delivers
-        // the current one to a late or restarted actor).
-        tracing::info!("waiting for weights");
-        while self.version == 0 {
-            if stop.requested() {
-                return self.finish(&mut sender);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-            self.poll_weights(&weights_sub)?;
+        let (mut sender, weights, episodes) = self.open_ports(&node, ns, stop)?;
+        if !self.wait_for_weights(&weights, stop)? {
+            return self.finish(&mut sender);
         }
-        // The first episodes were laid out before the weights said which curriculum stage the
-        // run is in: start them again with its crowd (same seeds, same episode numbers).
-        for i in 0..self.envs.len() {
-            self.start_episode(i);
-        }
-        tracing::info!(
-            version = self.version,
-            epsilon_first_env = self.epsilon(0),
-            envs = self.envs.len(),
-            backend = ?self.config.learner.backend,
-            "acting"
-        );
-
         let started = Instant::now();
-        let mut last_log = Instant::now();
-        let k = self.envs.len() as u64;
-        let poll_every = self.config.actor.weights_poll_steps.max(1);
-        let lockstep = self.config.lockstep.clone();
+        let mut progress = Every::new(Duration::from_secs(5));
         let mut vector_steps: u64 = 0;
-        'outer: loop {
-            if stop.requested() {
+        while !stop.requested() {
+            let flow = if self.config.lockstep.enabled {
+                self.lockstep_round(&mut sender, &weights, &episodes, stop)?
+            } else {
+                self.asynchronous_step(&mut sender, &weights, &episodes, &mut vector_steps)?
+            };
+            if let Flow::Stop = flow {
                 break;
             }
-            if lockstep.enabled {
-                self.round += 1;
-                for _ in 0..lockstep.steps_per_round.div_ceil(k) {
-                    self.vector_step(&mut sender, &episodes)?;
-                }
-                sender.seal_and_send(END_OF_ROUND, self.version, self.round)?;
-                self.report.rounds = self.round;
-                if lockstep.rounds > 0 && self.round >= lockstep.rounds {
-                    break;
-                }
-                // Wait for the weights that close this round.
-                loop {
-                    if stop.requested() {
-                        break 'outer;
-                    }
-                    std::thread::sleep(Duration::from_millis(1));
-                    sender.drain()?;
-                    if let Some(round) = self.poll_weights(&weights_sub)?
-                        && round >= self.round
-                    {
-                        break;
-                    }
-                }
-            } else if sender.must_hold(k) {
-                // No replay server, and the retry buffer could not take another step's
-                // transitions: make no more until one is back (back-pressure, as a full
-                // replay server's), so that a replay server's crash loses only its inbox.
-                std::thread::sleep(Duration::from_millis(5));
-                sender.drain()?;
-            } else {
-                if vector_steps.is_multiple_of(poll_every) {
-                    self.poll_weights(&weights_sub)?;
-                }
-                self.vector_step(&mut sender, &episodes)?;
-                sender.drain()?;
-                vector_steps += 1;
-            }
-            if last_log.elapsed() >= Duration::from_secs(5) {
-                last_log = Instant::now();
+            if progress.due() {
                 let rate = self.report.env_steps as f64 / started.elapsed().as_secs_f64();
                 tracing::info!(
                     env_steps = self.report.env_steps,
@@ -575,6 +500,133 @@ impl Actor {
         self.report.steps_per_second =
             self.report.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
         self.finish(&mut sender)
+    }
+
+    /// The actor's services: its transitions' sender (with the sent counter that survives a
+    /// kill -9), the weights it takes and the episodes it reports.
+    fn open_ports(
+        &self,
+        node: &Node<Ipc>,
+        ns: &RunNamespace,
+        stop: &Stop,
+    ) -> Result<(
+        TransitionSender,
+        WeightsSubscriber,
+        Publisher<Ipc, EpisodeStats, ()>,
+    )> {
+        let transitions =
+            services::open_transitions(node, ns, &self.config, self.identity.actor_id)?;
+        let timeout = Duration::from_secs_f64(self.config.services.send_timeout);
+        let publisher = services::transitions_publisher(&transitions, stop.clone(), timeout)?;
+        let weights = services::WEIGHTS
+            .open(node, ns, &self.config)?
+            .subscriber_builder()
+            .create()
+            .context("subscribing to weights")?;
+        let episodes = services::EPISODES
+            .open(node, ns, &self.config)?
+            .publisher_builder()
+            .create()
+            .context("publishing episodes")?;
+        let staging = TransitionBatch::empty(self.identity.actor_id, self.identity.incarnation);
+        let counter_path = self
+            .run_dir
+            .sent_counter_file(self.identity.actor_id, std::process::id());
+        let sent_counter = CounterFile::create(&counter_path)
+            .with_context(|| format!("creating {}", counter_path.display()))?;
+        let sender = TransitionSender::new(
+            publisher,
+            transitions,
+            staging,
+            self.config.actor.retry_buffer,
+            sent_counter,
+        );
+        Ok((sender, weights, episodes))
+    }
+
+    /// Waits for the learner's first weights (history 1 delivers the current ones to a late or
+    /// restarted actor): the actor acts only with them. Returns false if stopped first.
+    fn wait_for_weights(&mut self, weights: &WeightsSubscriber, stop: &Stop) -> Result<bool> {
+        tracing::info!("waiting for weights");
+        while self.version == 0 {
+            if stop.requested() {
+                return Ok(false);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+            self.poll_weights(weights)?;
+        }
+        // The first episodes were laid out before the weights said which curriculum stage the
+        // run is in: start them again with its crowd (same seeds, same episode numbers).
+        for i in 0..self.envs.len() {
+            self.start_episode(i);
+        }
+        tracing::info!(
+            version = self.version,
+            epsilon_first_env = self.epsilon(0),
+            envs = self.envs.len(),
+            backend = ?self.config.learner.backend,
+            "acting"
+        );
+        Ok(true)
+    }
+
+    /// One lockstep round: `steps_per_round` env steps over the environments, the round's last
+    /// batch sealed, then the wait for the weights that close the round.
+    fn lockstep_round(
+        &mut self,
+        sender: &mut TransitionSender,
+        weights: &WeightsSubscriber,
+        episodes: &Publisher<Ipc, EpisodeStats, ()>,
+        stop: &Stop,
+    ) -> Result<Flow> {
+        let lockstep = &self.config.lockstep;
+        let (steps, rounds) = (lockstep.steps_per_round, lockstep.rounds);
+        self.round += 1;
+        for _ in 0..steps.div_ceil(self.envs.len() as u64) {
+            self.vector_step(sender, episodes)?;
+        }
+        sender.seal_and_send(END_OF_ROUND, self.version, self.round)?;
+        self.report.rounds = self.round;
+        if rounds > 0 && self.round >= rounds {
+            return Ok(Flow::Stop);
+        }
+        loop {
+            if stop.requested() {
+                return Ok(Flow::Stop);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+            sender.drain()?;
+            if let Some(round) = self.poll_weights(weights)?
+                && round >= self.round
+            {
+                return Ok(Flow::Continue);
+            }
+        }
+    }
+
+    /// One step of the asynchronous loop: a vector step (the weights polled every
+    /// `weights_poll_steps` of them), or, while no replay server takes batches and the retry
+    /// buffer could not take another step's, a pause (back-pressure, as a full replay server's,
+    /// so that a replay server's crash loses only its inbox).
+    fn asynchronous_step(
+        &mut self,
+        sender: &mut TransitionSender,
+        weights: &WeightsSubscriber,
+        episodes: &Publisher<Ipc, EpisodeStats, ()>,
+        vector_steps: &mut u64,
+    ) -> Result<Flow> {
+        if sender.must_hold(self.envs.len() as u64) {
+            std::thread::sleep(Duration::from_millis(5));
+            sender.drain()?;
+            return Ok(Flow::Continue);
+        }
+        if vector_steps.is_multiple_of(self.config.actor.weights_poll_steps.max(1)) {
+            self.poll_weights(weights)?;
+        }
+        self.vector_step(sender, episodes)?;
+        sender.drain()?;
+        *vector_steps += 1;
+        Ok(Flow::Continue)
     }
 
     /// Sends what is held (in lockstep mode the round's batches went already) and writes the
