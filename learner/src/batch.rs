@@ -2,7 +2,7 @@
 //!
 //! A [`HostBatch`] is filled straight from the response in shared memory (one pass converting
 //! u16 millimetres to the networks' f32 inputs); [`HostBatch::to_device`] makes the tensors.
-//! The pipeline thread does both while the previous update runs.
+//! The sampling thread (`train/sampling.rs`) does both while the previous update runs.
 
 use burn::prelude::*;
 use throng_networks::network::ObservationBatch;

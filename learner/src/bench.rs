@@ -1,6 +1,6 @@
 //! `learner bench`: the time of one update on the configured network, on a fixed synthetic
 //! batch (random scans and states, uniform actions; like for like with a PyTorch loop that
-//! reuses its batch), then on fresh batches made by a second thread as the learner's pipeline
+//! reuses its batch), then on fresh batches made by a second thread as the learner's sampler
 //! makes them in a run (the tensors new to the update's cache), and of the batch's conversion.
 
 use std::time::Instant;
@@ -40,7 +40,7 @@ pub struct LearnerBench {
     pub fresh_median_ms: f64,
     /// Mean milliseconds per update on fresh batches.
     pub fresh_mean_ms: f64,
-    /// Milliseconds to turn a sampled batch into tensors (the pipeline thread's share).
+    /// Milliseconds to turn a sampled batch into tensors (the sampling thread's share).
     pub batch_to_tensors_ms: f64,
 }
 
@@ -151,7 +151,7 @@ fn sorted_update_times(
 }
 
 /// The update times on fresh batches: a second thread fills and converts them as the
-/// pipeline does (`learner.prefetch` ahead), cycling through `FRESH_SOURCES` synthetic ones.
+/// sampler does (`learner.prefetch` ahead), cycling through `FRESH_SOURCES` synthetic ones.
 fn fresh_update_times(
     config: &Config,
     agent: &mut dyn algo::Algorithm,

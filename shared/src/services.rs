@@ -269,7 +269,7 @@ fn open_error(ns: &RunNamespace, service: &str, e: impl std::fmt::Debug) -> Serv
     }
 }
 
-/// Upper bound on nodes of one run: actors, learner (and its pipeline thread), replay server
+/// Upper bound on nodes of one run: actors, learner (and its sampling thread), replay server
 /// (and its snapshot thread), evaluator, supervisor, janitors.
 fn max_nodes(config: &Config) -> usize {
     2 * config.services.max_actors + 16

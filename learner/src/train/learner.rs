@@ -1,4 +1,4 @@
-//! The learner process: takes batches from the pipeline, updates the agent, sends the new
+//! The learner process: takes batches from the sampler, updates the agent, sends the new
 //! priorities back, publishes weights every K updates, checkpoints every T updates, and
 //! writes `metrics.jsonl`.
 //!
@@ -25,7 +25,7 @@ use crate::cpu::training_device;
 use crate::train::checkpoint::{CheckpointReader, CheckpointWriter, prune};
 use crate::train::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
 use crate::train::plots::Plots;
-use crate::train::sampling::{Delivery, Demand, Fetched, Pipeline};
+use crate::train::sampling::{Delivery, Demand, Fetched, Sampler};
 use throng_networks::weights::{self, PolicyFile, Publication};
 use throng_shared::config::Config;
 use throng_shared::periodic::Every;
@@ -255,7 +255,7 @@ impl Learner {
         let learner = &self.config.learner;
         Ok(Session {
             ports,
-            pipeline: Pipeline::spawn(&self.config, ns),
+            sampler: Sampler::spawn(&self.config, ns),
             records: Records {
                 metrics,
                 plots: Plots::new(self.run_dir.plots_dir()),
@@ -316,7 +316,7 @@ impl Learner {
     fn lockstep_round(&mut self, s: &mut Session, stop: &Stop) -> Result<Flow> {
         let round = self.state.round + 1;
         for _ in 0..self.config.lockstep.updates_per_round {
-            s.pipeline.demand(Demand {
+            s.sampler.demand(Demand {
                 min_round: round,
                 priority_updates_sent: self.state.priority_messages,
             });
@@ -329,7 +329,7 @@ impl Learner {
                     .weights
                     .update_connections()
                     .context("connecting weights subscribers")?;
-                if let Some(d) = s.pipeline.next(Duration::from_millis(10))? {
+                if let Some(d) = s.sampler.next(Duration::from_millis(10))? {
                     break d;
                 }
             };
@@ -365,7 +365,7 @@ impl Learner {
     fn asynchronous_step(&mut self, s: &mut Session) -> Result<Flow> {
         self.record_episodes(s)?;
         let wait = Instant::now();
-        let delivery = s.pipeline.next(Duration::from_millis(10))?;
+        let delivery = s.sampler.next(Duration::from_millis(10))?;
         s.waited(wait.elapsed());
         if let Some(Delivery::Batch(fetched)) = delivery {
             self.learn(&fetched, s)?;
@@ -397,13 +397,13 @@ impl Learner {
     fn finish(&mut self, s: Session) -> Result<LearnerReport> {
         let Session {
             ports,
-            pipeline,
+            sampler,
             mut records,
             started,
             data_wait,
             ..
         } = s;
-        drop(pipeline);
+        drop(sampler);
         records.plots.draw();
         let dir = self.checkpoint()?;
         records.metrics.flush()?;
@@ -685,7 +685,7 @@ impl Ports {
 /// What the learner's loop keeps from one step to the next.
 struct Session {
     ports: Ports,
-    pipeline: Pipeline,
+    sampler: Sampler,
     records: Records,
     period: Period,
     /// The replay server's newest counters.

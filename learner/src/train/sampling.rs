@@ -1,4 +1,4 @@
-//! The learner's data pipeline: a background thread requests batches from the replay server
+//! The learner's data sampler: a background thread requests batches from the replay server
 //! over `sample`, fills a host batch straight from the response and turns it into tensors,
 //! while the learner's thread runs the current update.
 //!
@@ -25,7 +25,7 @@ use throng_shared::wire::{SampleRequest, SampleStatus};
 /// every 20 µs meanwhile (see `throng_shared::backoff`).
 const RESPONSE_POLL: Backoff = Backoff::new(Duration::from_micros(20), Duration::from_micros(400));
 
-/// What the pipeline hands over.
+/// What the sampler hands over.
 pub enum Delivery {
     /// A batch.
     Batch(Box<Fetched>),
@@ -37,7 +37,7 @@ pub enum Delivery {
 pub struct Fetched {
     /// The tensors.
     pub batch: DeviceBatch,
-    /// Time the pipeline waited for the replay server (not enough data, rate limited).
+    /// Time the sampler waited for the replay server (not enough data, rate limited).
     pub server_wait: Duration,
 }
 
@@ -50,18 +50,18 @@ pub struct Demand {
     pub priority_updates_sent: u64,
 }
 
-/// The running pipeline.
-pub struct Pipeline {
+/// The running sampler.
+pub struct Sampler {
     batches: Receiver<Result<Delivery>>,
     demands: Option<Sender<Demand>>,
-    /// The thread's own stop, requested when the pipeline is dropped (not the process's: the
+    /// The thread's own stop, requested when the sampler is dropped (not the process's: the
     /// learner, not a signal, decides when its data stops).
     stop: Stop,
     handle: Option<JoinHandle<()>>,
 }
 
-impl Pipeline {
-    /// Starts the pipeline of `config` in `ns`.
+impl Sampler {
+    /// Starts the sampler of `config` in `ns`.
     pub fn spawn(config: &Config, ns: &RunNamespace) -> Self {
         let lockstep = config.lockstep.enabled;
         let depth = if lockstep {
@@ -82,7 +82,7 @@ impl Pipeline {
         let stop = Stop::manual();
         let (config, ns, flag) = (config.clone(), ns.clone(), stop.clone());
         let handle = std::thread::Builder::new()
-            .name("learner-pipeline".into())
+            .name("learner-sampler".into())
             .spawn(move || {
                 if let Err(e) = fetch_loop(&config, &ns, &tx, demand_rx.as_ref(), &flag) {
                     let _ = tx.send(Err(e));
@@ -109,12 +109,12 @@ impl Pipeline {
         match self.batches.recv_timeout(timeout) {
             Ok(fetched) => fetched.map(Some),
             Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => bail!("the learner's data pipeline stopped"),
+            Err(RecvTimeoutError::Disconnected) => bail!("the learner's data sampler stopped"),
         }
     }
 }
 
-impl Drop for Pipeline {
+impl Drop for Sampler {
     fn drop(&mut self) {
         self.stop.request();
         // Unblocks a thread waiting to hand over a batch.
@@ -133,7 +133,7 @@ fn fetch_loop(
     demands: Option<&Receiver<Demand>>,
     stop: &Stop,
 ) -> Result<()> {
-    let node = ns.node("learner-pipeline")?;
+    let node = ns.node("learner-sampler")?;
     let client = services::open_sample(&node, ns, config)?
         .client_builder()
         .create()

@@ -1,6 +1,6 @@
 //! The layout of a run's checkpoints: `checkpoints/<updates, 12 digits>/`, each with its files,
 //! a MANIFEST of their lengths and checksums, and a DONE marker written last. The learner
-//! writes and verifies them (learner/checkpoint.rs); the actor and the evaluator only need to
+//! writes and verifies them (learner/src/train/checkpoint.rs); the actor and the evaluator only need to
 //! find the newest complete one.
 
 use std::path::{Path, PathBuf};
