@@ -285,129 +285,33 @@ impl Launch {
 
 /// Runs one training run (or, on a host of actors, its part of one) to its end.
 pub fn run(launch: &Launch, stop: &Stop) -> Result<Outcome> {
-    launch.check()?;
-    let ns = RunNamespace::in_domain(&launch.run_id, launch.domain())?;
-    check_not_running(&ns)?;
-    let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
-    std::fs::create_dir_all(run_dir.root().join("logs")).context("creating the run directory")?;
-    // Every child reads the same resolved configuration.
-    let config_file = run_dir.config_file();
-    throng_shared::run::write_atomic(&config_file, launch.config.to_toml().as_bytes())
-        .with_context(|| format!("writing {}", config_file.display()))?;
-    let node = ns.node("supervisor")?;
-    // Remains of an earlier, killed run with this id would block the services.
-    let cleaned = node.try_cleanup_dead_nodes().cleanups;
-    if cleaned > 0 {
-        tracing::info!("cleaned up {cleaned} dead node(s) of an earlier run with this id");
-    }
-
+    let (ns, run_dir, config_file, node) = prepare(launch)?;
     let mut children = spawn_children(launch, &run_dir, &config_file)?;
     write_pids(&run_dir, &children);
     let mut status = Status::new(&node, &ns, &launch.config)?;
-    let bar = indicatif::ProgressBar::new_spinner();
-    let interactive = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut line = StatusLine::new();
     let started = Instant::now();
-    let mut last_line = Instant::now();
     let mut restarts = 0;
-    let mut failure: Option<String> = None;
-    let lockstep = launch.config.lockstep.enabled && launch.config.lockstep.rounds > 0;
-
-    loop {
-        if stop.requested() {
-            tracing::info!("stop requested");
-            break;
+    let failure = loop {
+        if let Some(reason) = time_to_stop(launch, stop, started) {
+            tracing::info!("{reason}");
+            break None;
         }
-        if launch.duration.is_some_and(|d| started.elapsed() >= d) {
-            tracing::info!("duration reached");
-            break;
+        if let Some(failure) = tend(launch, &node, &run_dir, &mut children, &mut restarts)? {
+            break Some(failure);
         }
-        let mut any_crashed = false;
-        for child in children.iter_mut() {
-            match child.check()? {
-                Check::Running | Check::Finished => {}
-                Check::Crashed(status) if launch.config.lockstep.enabled => {
-                    // A restarted process cannot rejoin the round its predecessor was in (the
-                    // round's inputs died with it): end the run now rather than wait forever.
-                    failure = Some(format!(
-                        "{} exited with {status} during a lockstep run, which cannot resume a round; stopping (see {})",
-                        child.role,
-                        child.log().display()
-                    ));
-                }
-                Check::Crashed(status) => {
-                    any_crashed = true;
-                    tracing::warn!(
-                        "{} exited with {status}: restarting it (see {})",
-                        child.role,
-                        child.log().display()
-                    );
-                }
-                Check::GaveUp(status) => {
-                    failure = Some(format!(
-                        "{} kept crashing (last: {status}); see {}",
-                        child.role,
-                        child.log().display()
-                    ));
-                }
-            }
-        }
-        if failure.is_some() {
-            break;
-        }
-        if any_crashed {
-            // A dead child's iceoryx2 resources must go before its successor opens the services.
-            let n = node.try_cleanup_dead_nodes().cleanups;
-            tracing::info!("cleaned up {n} dead node(s)");
-        }
-        let mut restarted = false;
-        for child in children.iter_mut().filter(|c| c.due_for_restart()) {
-            child.restarts += 1;
-            restarts += 1;
-            let extra = restart_args(child.role, child.restarts);
-            child.start(&extra)?;
-            restarted = true;
-        }
-        if restarted {
-            write_pids(&run_dir, &children);
-        }
-        // A finished learner (max_updates, last lockstep round) or a full set of finished
-        // actors ends the run.
-        let learner_done = children
-            .iter()
-            .any(|c| c.role == Role::Learner && c.finished.is_some());
-        let actors_done = children
-            .iter()
-            .filter(|c| matches!(c.role, Role::Actor(_)))
-            .all(|c| c.finished.is_some());
-        if learner_done || (actors_done && !lockstep) {
+        if work_done(launch, &children) {
             tracing::info!("the run's work is done");
-            break;
+            break None;
         }
         status.poll()?;
-        let silence = Duration::from_secs_f64(launch.config.services.link_silence);
-        if matches!(launch.host, Host::Actors { .. })
-            && status.learner_heard.is_some_and(|t| t.elapsed() >= silence)
-        {
-            tracing::warn!(
-                "nothing heard from the learner's host for {:.0} s: it is gone, stopping this host's actors",
-                silence.as_secs_f64()
-            );
-            break;
+        if learner_gone(launch, &status) {
+            break None;
         }
-        let mut line = status.line(started.elapsed(), restarts);
-        if let Some((_, Security::Insecure, _)) = launch.bridge() {
-            line.push_str(" | link INSECURE (plain TCP)");
-        }
-        if interactive {
-            bar.set_message(line);
-            bar.tick();
-        } else if last_line.elapsed() >= Duration::from_secs(10) {
-            last_line = Instant::now();
-            eprintln!("{line}");
-        }
+        line.show(launch, &status, started.elapsed(), restarts);
         std::thread::sleep(Duration::from_millis(50));
-    }
-    bar.finish_and_clear();
+    };
+    line.finish();
 
     let forced = || Stop::signals() > 1;
     let clean = stop_children(&mut children, &forced)?;
@@ -428,6 +332,161 @@ pub fn run(launch: &Launch, stop: &Stop) -> Result<Outcome> {
         restarts,
         leftover_shm,
     })
+}
+
+/// Before the children start: the launch checked, no other run of this id, the run directory
+/// and the resolved configuration every child reads, and the supervisor's node (with the
+/// remains of an earlier, killed run of this id cleaned up: they would block the services).
+fn prepare(launch: &Launch) -> Result<(RunNamespace, RunDir, PathBuf, Node<Ipc>)> {
+    launch.check()?;
+    let ns = RunNamespace::in_domain(&launch.run_id, launch.domain())?;
+    check_not_running(&ns)?;
+    let run_dir = RunDir::new(&launch.config.run.runs_dir, &launch.run_id);
+    std::fs::create_dir_all(run_dir.root().join("logs")).context("creating the run directory")?;
+    let config_file = run_dir.config_file();
+    throng_shared::run::write_atomic(&config_file, launch.config.to_toml().as_bytes())
+        .with_context(|| format!("writing {}", config_file.display()))?;
+    let node = ns.node("supervisor")?;
+    let cleaned = node.try_cleanup_dead_nodes().cleanups;
+    if cleaned > 0 {
+        tracing::info!("cleaned up {cleaned} dead node(s) of an earlier run with this id");
+    }
+    Ok((ns, run_dir, config_file, node))
+}
+
+/// Why the run stops now, if it does: a stop request or its duration.
+fn time_to_stop(launch: &Launch, stop: &Stop, started: Instant) -> Option<&'static str> {
+    if stop.requested() {
+        Some("stop requested")
+    } else if launch.duration.is_some_and(|d| started.elapsed() >= d) {
+        Some("duration reached")
+    } else {
+        None
+    }
+}
+
+/// Looks after the children: a crashed one is restarted (after its dead node is cleaned up),
+/// counted in `restarts`. Returns why the run must end instead: a crash during a lockstep run
+/// (a restarted process cannot rejoin its predecessor's round), or a child that keeps crashing.
+fn tend(
+    launch: &Launch,
+    node: &Node<Ipc>,
+    run_dir: &RunDir,
+    children: &mut [Process],
+    restarts: &mut u32,
+) -> Result<Option<String>> {
+    let mut any_crashed = false;
+    let mut failure = None;
+    for child in children.iter_mut() {
+        match child.check()? {
+            Check::Running | Check::Finished => {}
+            Check::Crashed(status) if launch.config.lockstep.enabled => {
+                failure = Some(format!(
+                    "{} exited with {status} during a lockstep run, which cannot resume a round; stopping (see {})",
+                    child.role,
+                    child.log().display()
+                ));
+            }
+            Check::Crashed(status) => {
+                any_crashed = true;
+                tracing::warn!(
+                    "{} exited with {status}: restarting it (see {})",
+                    child.role,
+                    child.log().display()
+                );
+            }
+            Check::GaveUp(status) => {
+                failure = Some(format!(
+                    "{} kept crashing (last: {status}); see {}",
+                    child.role,
+                    child.log().display()
+                ));
+            }
+        }
+    }
+    if failure.is_some() {
+        return Ok(failure);
+    }
+    if any_crashed {
+        // A dead child's iceoryx2 resources must go before its successor opens the services.
+        let n = node.try_cleanup_dead_nodes().cleanups;
+        tracing::info!("cleaned up {n} dead node(s)");
+    }
+    let mut restarted = false;
+    for child in children.iter_mut().filter(|c| c.due_for_restart()) {
+        child.restarts += 1;
+        *restarts += 1;
+        let extra = restart_args(child.role, child.restarts);
+        child.start(&extra)?;
+        restarted = true;
+    }
+    if restarted {
+        write_pids(run_dir, children);
+    }
+    Ok(None)
+}
+
+/// Whether the run's work is done: a finished learner (`max_updates`, the last lockstep round)
+/// or, outside a lockstep run of fixed rounds, a full set of finished actors.
+fn work_done(launch: &Launch, children: &[Process]) -> bool {
+    let lockstep = launch.config.lockstep.enabled && launch.config.lockstep.rounds > 0;
+    let learner_done = children
+        .iter()
+        .any(|c| c.role == Role::Learner && c.finished.is_some());
+    let actors_done = children
+        .iter()
+        .filter(|c| matches!(c.role, Role::Actor(_)))
+        .all(|c| c.finished.is_some());
+    learner_done || (actors_done && !lockstep)
+}
+
+/// On a host of actors: whether the learner's host has been silent for `link_silence`.
+fn learner_gone(launch: &Launch, status: &Status) -> bool {
+    let silence = Duration::from_secs_f64(launch.config.services.link_silence);
+    let gone = matches!(launch.host, Host::Actors { .. })
+        && status.learner_heard.is_some_and(|t| t.elapsed() >= silence);
+    if gone {
+        tracing::warn!(
+            "nothing heard from the learner's host for {:.0} s: it is gone, stopping this host's actors",
+            silence.as_secs_f64()
+        );
+    }
+    gone
+}
+
+/// The live status line: a spinner's message on a terminal, else a line every 10 s.
+struct StatusLine {
+    bar: indicatif::ProgressBar,
+    interactive: bool,
+    printed: Instant,
+}
+
+impl StatusLine {
+    fn new() -> Self {
+        Self {
+            bar: indicatif::ProgressBar::new_spinner(),
+            interactive: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            printed: Instant::now(),
+        }
+    }
+
+    fn show(&mut self, launch: &Launch, status: &Status, elapsed: Duration, restarts: u32) {
+        let mut line = status.line(elapsed, restarts);
+        if let Some((_, Security::Insecure, _)) = launch.bridge() {
+            line.push_str(" | link INSECURE (plain TCP)");
+        }
+        if self.interactive {
+            self.bar.set_message(line);
+            self.bar.tick();
+        } else if self.printed.elapsed() >= Duration::from_secs(10) {
+            self.printed = Instant::now();
+            eprintln!("{line}");
+        }
+    }
+
+    fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
 }
 
 fn spawn_children(launch: &Launch, run_dir: &RunDir, config_file: &Path) -> Result<Vec<Process>> {
