@@ -15,4 +15,4 @@ set -euo pipefail
 tool=results.sh
 source "$(dirname "${BASH_SOURCE[0]}")/build-release.sh"
 
-exec "$root/target/release/supervisor" results "$@"
+exec "$root/target/release/experiments" results "$@"

@@ -20,4 +20,4 @@ set -euo pipefail
 tool=scaling.sh
 source "$(dirname "${BASH_SOURCE[0]}")/build-release.sh"
 
-exec "$root/target/release/supervisor" scaling "$@"
+exec "$root/target/release/experiments" scaling "$@"

@@ -260,7 +260,7 @@ fn make_policy(spec: &str, config: &Config) -> Result<Box<dyn Fn() -> Policy + S
             Ok(Box::new(move || Policy::Orca(OrcaRobot::new(&config))))
         }
         "random" => {
-            let grid = ActionGrid::new(&config.robot);
+            let grid = ActionGrid::new(config);
             Ok(Box::new(move || Policy::Random(grid.clone(), Rng::new(0))))
         }
         path => {

@@ -202,7 +202,7 @@ impl LearnedNetwork {
         let spec = NetworkSpec::acting(config);
         match config.run.algorithm {
             Algorithm::Dqn => {
-                LearnedNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(&config.robot))
+                LearnedNetwork::Q(QNetwork::new(&spec, device), ActionGrid::new(config))
             }
             Algorithm::Ddpg | Algorithm::Td3 => {
                 LearnedNetwork::Policy(PolicyNetwork::new(&spec, device))

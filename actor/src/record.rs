@@ -261,7 +261,7 @@ impl Record {
 
     /// The configuration the episodes ran in.
     pub fn replay_config(&self, origin: &str) -> Result<Config, RecordError> {
-        Ok(Config::from_toml(&self.config, origin)?)
+        Ok(Config::from_saved_toml(&self.config, origin)?)
     }
 }
 

@@ -23,7 +23,7 @@ fn cases() -> usize {
 fn config(algorithm: &str) -> Config {
     Config::from_toml(
         &format!(
-            "[run]\nalgorithm = \"{algorithm}\"\n[laser]\nfov_deg = 16.0\nresolution_deg = 2.0\n[network]\nconv_channels = [2]\nconv_kernels = [3]\nconv_strides = [2]\nhidden = [4]\n[dqn]\nbatch_size = 8\n[ddpg]\nbatch_size = 8\n[replay]\nmin_size = 8\n"
+            "[run]\nalgorithm = \"{algorithm}\"\n[laser]\nfov_deg = 16.0\nresolution_deg = 2.0\n[network]\nconv_channels = [2]\nconv_kernels = [3]\nconv_strides = [2]\nhidden = [4]\n[dqn]\nbatch_size = 8\n[actor_critic]\nbatch_size = 8\n[replay]\nmin_size = 8\n"
         ),
         "fuzz",
     )

@@ -11,7 +11,7 @@ use throng_shared::run::RunDir;
 fn config(algorithm: &str) -> Config {
     Config::from_toml(
         &format!(
-            "[run]\nalgorithm = \"{algorithm}\"\n[laser]\nfov_deg = 90.0\nresolution_deg = 2.0\n[network]\nconv_channels = [4, 4]\nhidden = [16]\n[dqn]\nbatch_size = 16\ntarget_update_interval = 3\n[ddpg]\nbatch_size = 16\n[replay]\nmin_size = 16\n"
+            "[run]\nalgorithm = \"{algorithm}\"\n[laser]\nfov_deg = 90.0\nresolution_deg = 2.0\n[network]\nconv_channels = [4, 4]\nhidden = [16]\n[dqn]\nbatch_size = 16\ntarget_update_interval = 3\n[actor_critic]\nbatch_size = 16\n[replay]\nmin_size = 16\n"
         ),
         "test",
     )
@@ -19,7 +19,7 @@ fn config(algorithm: &str) -> Config {
 }
 
 fn acting(learner: &Learner) -> Vec<f32> {
-    learner.agent().acting_weights().0
+    learner.agent().acting_network().weights().0
 }
 
 fn run_dir(tag: &str) -> RunDir {

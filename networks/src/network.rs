@@ -68,7 +68,12 @@ impl NetworkSpec {
 
     /// The DQN network: one Q-value per discrete command.
     pub fn q_network(config: &Config) -> Self {
-        Self::base(config, 0, config.discrete_actions(), config.network.dueling)
+        Self::base(
+            config,
+            0,
+            config.discrete_actions(),
+            config.ablation.dueling,
+        )
     }
 
     /// The DDPG/TD3 actor μ(s): one output per action component, in [-1, 1].
@@ -286,7 +291,7 @@ impl PolicyNetwork {
 
     /// [`Self::forward`], and the output layer's values before the tanh, `[batch, action_dim]`:
     /// where they are large the tanh is flat and the actor's gradient vanishes (the actor step
-    /// penalises them, `ddpg.pre_activation_weight`).
+    /// penalises them, `actor_critic.pre_activation_weight`).
     pub fn forward_with_pre_activation(
         &self,
         scans: Tensor<3>,

@@ -318,12 +318,14 @@ impl PolicyFile {
         let config_len = word(take(8)?) as usize;
         let config_text = std::str::from_utf8(take(config_len)?)
             .map_err(|_| malformed("configuration is not UTF-8"))?;
-        let config =
-            throng_shared::config::Config::from_toml(config_text, &path.display().to_string())
-                .map_err(|source| PolicyFileError::Config {
-                    path: path.to_path_buf(),
-                    source,
-                })?;
+        let config = throng_shared::config::Config::from_saved_toml(
+            config_text,
+            &path.display().to_string(),
+        )
+        .map_err(|source| PolicyFileError::Config {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut fields = [0u64; 6];
         for f in &mut fields {
             *f = word(take(8)?);

@@ -43,7 +43,7 @@ fn main() {
     let config = Config::from_toml(&format!("[replay]\ncapacity = {capacity}\n"), "bench")
         .expect("valid config");
     let validator = Validator::new(&config);
-    let mut table = Table::new(&config.replay, config.laser.beams(), 1);
+    let mut table = Table::new(&config, config.laser.beams(), 1);
     let rss_before = rss_bytes();
     // 8 actor-env streams interleaved batch by batch, as 8 envs of 2 actors would arrive.
     let mut streams: Vec<SyntheticStream> =

@@ -81,11 +81,7 @@ impl ReplayServer {
     /// A server for a run of `actors` actors, restoring the newest snapshot if there is one.
     pub fn new(config: &Config, actors: u32, run_dir: RunDir) -> Result<Self> {
         let beams = config.laser.beams();
-        let table = Table::new(
-            &config.replay,
-            beams,
-            derive(config.run.seed, Stream::Sampler, &[]),
-        );
+        let table = Table::new(config, beams, derive(config.run.seed, Stream::Sampler, &[]));
         // Lockstep fixes the samples-per-insert ratio itself (U updates of B per S env steps of
         // each actor), and the actors wait for each round's weights: a limiter holding their
         // batches back as well would deadlock the round, so it is off there.
@@ -344,7 +340,7 @@ impl ReplayServer {
         let node = ns.node(&Role::ReplayServer.to_string())?;
         let _janitor = Janitor::spawn(ns, "replay-janitor", Duration::from_millis(100));
         let ports = Ports::open(&node, ns, &self.config, self.actors)?;
-        tracing::info!(capacity = self.config.replay.capacity, table = ?self.config.replay.table, "serving");
+        tracing::info!(capacity = self.config.replay.capacity, table = ?self.config.ablation.replay_table, "serving");
         let mut writer = SnapshotWriter::new(self.run_dir.replay_dir());
         let mut clocks = Clocks {
             stats: Every::new(Duration::from_millis(100)),

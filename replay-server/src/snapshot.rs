@@ -168,7 +168,7 @@ impl Fingerprint {
         Self {
             capacity: config.replay.capacity,
             beams: config.laser.beams(),
-            prioritized: config.replay.table == TableKind::Prioritized,
+            prioritized: config.ablation.replay_table == TableKind::Prioritized,
             alpha: config.replay.alpha,
         }
     }
@@ -350,13 +350,12 @@ pub fn load(dir: &Path, config: &Config) -> Result<Option<Restored>, SnapshotErr
         });
     }
     let beams = config.laser.beams();
-    let table =
-        Table::thaw(&config.replay, beams, state.table.into_frozen(beams)).map_err(|what| {
-            SnapshotError::Inconsistent {
-                path: data.clone(),
-                what,
-            }
-        })?;
+    let table = Table::thaw(config, beams, state.table.into_frozen(beams)).map_err(|what| {
+        SnapshotError::Inconsistent {
+            path: data.clone(),
+            what,
+        }
+    })?;
     Ok(Some(Restored {
         table,
         stats: state.stats,
@@ -487,7 +486,7 @@ mod tests {
     }
 
     fn filled(config: &Config, n: usize) -> Table {
-        let mut table = Table::new(&config.replay, 360, 3);
+        let mut table = Table::new(config, 360, 3);
         let mut stream = Stream::new(3, &Config::default());
         let mut keys = Vec::new();
         for i in 0..n {

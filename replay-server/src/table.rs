@@ -18,7 +18,7 @@
 
 use crate::blocks::BlockVec;
 use crate::sum_tree::{SumTree, prefetch};
-use throng_shared::config::{ReplayConfig, TableKind};
+use throng_shared::config::{Config, TableKind};
 use throng_shared::seed::Rng;
 use throng_shared::wire::{
     ACTION_DIM, FRAMES, MAX_BEAMS, MAX_PRIORITY, PriorityUpdate, STATE_DIM, Transition,
@@ -275,10 +275,12 @@ pub struct Table {
 }
 
 impl Table {
-    /// An empty table of `config` for scans of `beams` beams, sampling from `seed`.
-    pub fn new(config: &ReplayConfig, beams: usize, seed: u64) -> Self {
+    /// An empty table of `config` (`[replay]`, `ablation.replay_table`) for scans of `beams`
+    /// beams, sampling from `seed`.
+    pub fn new(config: &Config, beams: usize, seed: u64) -> Self {
+        let (kind, config) = (config.ablation.replay_table, &config.replay);
         Self {
-            kind: config.table,
+            kind,
             capacity: config.capacity,
             alpha: config.alpha,
             epsilon: config.priority_epsilon,
@@ -286,7 +288,7 @@ impl Table {
             slots: BlockVec::new(1, SLOTS_PER_BLOCK),
             cursor: 0,
             scans: ScanStore::new(beams),
-            tree: SumTree::new(if config.table == TableKind::Prioritized {
+            tree: SumTree::new(if kind == TableKind::Prioritized {
                 config.capacity
             } else {
                 1
@@ -526,9 +528,9 @@ impl Table {
 
     /// Rebuilds a table from a frozen copy (the derived parts: reference counts, free list,
     /// recent scans and sum tree, are recomputed).
-    pub fn thaw(config: &ReplayConfig, beams: usize, frozen: Frozen) -> Result<Self, String> {
+    pub fn thaw(config: &Config, beams: usize, frozen: Frozen) -> Result<Self, String> {
         let mut table = Self::new(config, beams, 0);
-        Self::check_frozen(&frozen, config.capacity, beams)?;
+        Self::check_frozen(&frozen, config.replay.capacity, beams)?;
         let entries = frozen.scan_ids.len();
         let mut refs = vec![0u32; entries];
         for slot in frozen.slots.iter() {
@@ -677,11 +679,11 @@ mod tests {
 
     fn table(capacity: usize, kind: &str) -> Table {
         let config = Config::from_toml(
-            &format!("[dqn]\nbatch_size = 1\n[replay]\ncapacity = {capacity}\ntable = \"{kind}\"\nmin_size = 1\n"),
+            &format!("[dqn]\nbatch_size = 1\n[replay]\ncapacity = {capacity}\nmin_size = 1\n[ablation]\nreplay_table = \"{kind}\"\n"),
             "t",
         )
         .unwrap();
-        Table::new(&config.replay, 360, 7)
+        Table::new(&config, 360, 7)
     }
 
     fn blank() -> Transition {
@@ -856,7 +858,7 @@ mod tests {
     #[test]
     fn an_inconsistent_frozen_table_is_refused_not_thawed() {
         let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
-        let mut t = Table::new(&config.replay, 360, 9);
+        let mut t = Table::new(&config, 360, 9);
         let mut stream = Stream::new(9, &Config::default());
         for _ in 0..100 {
             t.insert(&stream.next_transition());
@@ -864,7 +866,7 @@ mod tests {
         let refuse = |edit: &dyn Fn(&mut Frozen), what: &str| {
             let mut frozen = t.freeze();
             edit(&mut frozen);
-            let err = Table::thaw(&config.replay, 360, frozen).err();
+            let err = Table::thaw(&config, 360, frozen).err();
             assert!(err.as_deref().is_some_and(|e| e.contains(what)), "{err:?}");
         };
         refuse(&|f| f.cursor = 7, "write cursor");
@@ -878,19 +880,19 @@ mod tests {
             "slot 9 has priority",
         );
         let small = Config::from_toml("[replay]\ncapacity = 80\nmin_size = 64\n", "t").unwrap();
-        assert!(Table::thaw(&small.replay, 360, t.freeze()).is_err());
-        assert!(Table::thaw(&config.replay, 360, t.freeze()).is_ok());
+        assert!(Table::thaw(&small, 360, t.freeze()).is_err());
+        assert!(Table::thaw(&config, 360, t.freeze()).is_ok());
     }
 
     #[test]
     fn freeze_and_thaw_give_the_same_table() {
         let config = Config::from_toml("[replay]\ncapacity = 300\nmin_size = 64\n", "t").unwrap();
-        let mut t = Table::new(&config.replay, 360, 9);
+        let mut t = Table::new(&config, 360, 9);
         let mut stream = Stream::new(9, &Config::default());
         for _ in 0..500 {
             t.insert(&stream.next_transition());
         }
-        let thawed = Table::thaw(&config.replay, 360, t.freeze()).unwrap();
+        let thawed = Table::thaw(&config, 360, t.freeze()).unwrap();
         let mut a = blank();
         let mut b = blank();
         for i in 0..300 {

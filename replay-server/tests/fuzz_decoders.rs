@@ -81,7 +81,7 @@ fn mutate(payload: &[u8], rng: &mut Rng) -> Vec<u8> {
 fn mutated_and_resealed_snapshots_are_refused_or_loaded_never_a_panic() {
     let config = config();
     let dir = scratch("snapshot");
-    let mut table = Table::new(&config.replay, config.laser.beams(), 1);
+    let mut table = Table::new(&config, config.laser.beams(), 1);
     let mut stream = SyntheticStream::new(2, &config);
     for _ in 0..100 {
         table.insert(&stream.next_transition());

@@ -17,7 +17,13 @@ pub fn bin_dir() -> PathBuf {
         .and_then(Path::parent)
         .expect("the test executable lives in target/<profile>/deps")
         .to_path_buf();
-    for name in ["actor", "learner", "replay-server", "supervisor"] {
+    for name in [
+        "actor",
+        "learner",
+        "replay-server",
+        "supervisor",
+        "experiments",
+    ] {
         assert!(
             dir.join(name).is_file(),
             "{} is missing: run the tests with `cargo test --workspace`, which builds every binary",
@@ -274,7 +280,7 @@ hidden = [32]
 [dqn]
 batch_size = 32
 target_update_interval = 50
-[ddpg]
+[actor_critic]
 batch_size = 32
 [actor]
 envs = 2

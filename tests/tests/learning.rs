@@ -24,11 +24,11 @@ goal_distance_max = 4.0
 lateral_offset_max = 0.5
 [episode]
 max_time = 12.0
-[exploration]
-schedule = "linear"
-linear_start = 1.0
-linear_end = 0.05
-linear_steps = 2500
+[ablation]
+epsilon_schedule = "linear"
+linear_epsilon_start = 1.0
+linear_epsilon_end = 0.05
+linear_epsilon_steps = 2500
 [lockstep]
 steps_per_round = 200
 updates_per_round = 50

@@ -10,8 +10,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use throng_deploy::keys::HostKeys;
-use throng_deploy::link::{Endpoint, Security};
+use throng_bridge::keys::HostKeys;
+use throng_bridge::link::{Endpoint, Security};
 use throng_shared::run::{ActorReport, LinkReport, Record, ReplayReport, Role, RunDir};
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::TRANSITIONS_PER_BATCH;
@@ -496,7 +496,7 @@ fn the_run_goes_on_through_a_cut_connection_a_killed_bridge_and_a_killed_actor_h
     assert_no_files_left(&main);
 }
 
-/// Traffic at full speed both ways over mutual TLS (`supervisor bench-link`: transitions toward
+/// Traffic at full speed both ways over mutual TLS (`experiments bench-link`: transitions toward
 /// the learner's host as fast as the path takes them, while it sends the default network's weights
 /// back every second): every batch arrives, in order. Zenoh's own TLS link closed under this load
 /// and lost the batches in flight, about 65, in every invocation's second round
@@ -505,11 +505,11 @@ fn the_run_goes_on_through_a_cut_connection_a_killed_bridge_and_a_killed_actor_h
 fn the_link_over_tls_loses_nothing_under_load_in_both_directions() {
     let dir = std::env::temp_dir().join(format!("throng-e2e-bench-link-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("creating the test directory");
-    let output = std::process::Command::new(bin_dir().join("supervisor"))
+    let output = std::process::Command::new(bin_dir().join("experiments"))
         .args(["bench-link", "--seconds", "2", "--rounds", "3"])
         .current_dir(&dir)
         .output()
-        .expect("running supervisor bench-link");
+        .expect("running experiments bench-link");
     let _ = std::fs::remove_dir_all(&dir);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(

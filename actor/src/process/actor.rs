@@ -25,7 +25,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 
 use crate::policy::{LearnedNetwork, SocialForceRobot, argmax};
-use crate::process::exploration::{ExplorationNoise, epsilon, noise_sigma};
+use crate::process::exploration::{epsilon, perturb};
 use crate::process::nstep::{Ending, NStepBuffer, Step};
 use crate::process::sender::TransitionSender;
 use crate::sim::env::{Env, StepResult};
@@ -39,8 +39,8 @@ use throng_shared::seed::{Rng, Stream, derive};
 use throng_shared::services::{self, Ipc, Janitor, RunNamespace};
 use throng_shared::stop::Stop;
 use throng_shared::wire::{
-    ACTION_DIM, END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Outcome,
-    Transition, TransitionBatch, WeightsHeader,
+    END_OF_ROUND, EpisodeStats, MAX_PRIORITY, NO_ACTION_INDEX, NO_PRIORITY, Outcome, Transition,
+    TransitionBatch, WeightsHeader,
 };
 
 /// The weights service's subscriber.
@@ -117,8 +117,7 @@ pub struct Actor {
     envs: Vec<Env>,
     episode: Vec<u64>,
     explore_rng: Vec<Rng>,
-    noise: Vec<ExplorationNoise>,
-    /// Per environment: whether its episode is a demonstration (`ddpg.demonstrations`).
+    /// Per environment: whether its episode is a demonstration (`actor_critic.demonstrations`).
     demonstrating: Vec<bool>,
     /// The Social Force robot that drives demonstrations.
     demonstrator: SocialForceRobot,
@@ -149,12 +148,6 @@ impl Actor {
             envs: (0..k).map(|_| Env::new(config)).collect(),
             episode: vec![0; k],
             explore_rng: vec![Rng::new(0); k],
-            noise: vec![
-                ExplorationNoise {
-                    state: [0.0; ACTION_DIM]
-                };
-                k
-            ],
             demonstrating: vec![false; k],
             demonstrator: SocialForceRobot::new(config),
             nstep: (0..k)
@@ -192,8 +185,7 @@ impl Actor {
         self.envs[i].set_pedestrians(crowd);
         self.envs[i].reset(derive(seed, Stream::Episode, &coords));
         self.explore_rng[i] = Rng::new(derive(seed, Stream::Exploration, &coords));
-        self.noise[i].state = [0.0; ACTION_DIM];
-        let share = self.config.ddpg.demonstrations;
+        let share = self.config.actor_critic.demonstrations;
         self.demonstrating[i] = matches!(self.network, LearnedNetwork::Policy(_))
             && share > 0.0
             && self.explore_rng[i].chance(share);
@@ -222,19 +214,15 @@ impl Actor {
         let envs = self.envs.len() as u64;
         let slot = u64::from(self.identity.actor_id) * envs + env as u64;
         let slots = u64::from(self.identity.actors.max(1)) * envs;
-        epsilon(&self.config.exploration, slot, slots, self.report.env_steps)
-    }
-
-    /// σ of the exploration noise now (DDPG and TD3): see [`noise_sigma`].
-    fn noise_sigma(&self) -> f64 {
-        noise_sigma(&self.config.ddpg, self.report.env_steps)
+        let (x, ablation) = (&self.config.exploration, &self.config.ablation);
+        epsilon(x, ablation, slot, slots, self.report.env_steps)
     }
 
     /// The exploration rate of environment `env`, reported with its episodes: ε, or the noise σ.
     fn exploration(&self, env: usize) -> f64 {
         match self.config.run.algorithm {
             Algorithm::Dqn => self.epsilon(env),
-            Algorithm::Ddpg | Algorithm::Td3 => self.noise_sigma(),
+            Algorithm::Ddpg | Algorithm::Td3 => self.config.actor_critic.noise_sigma,
         }
     }
 
@@ -313,11 +301,9 @@ impl Actor {
         episodes: &Publisher<Ipc, EpisodeStats, ()>,
     ) -> Result<()> {
         let width = outputs.len() / self.envs.len();
-        // One σ for the whole vector step (it decays with the env steps counted below).
-        let sigma = self.noise_sigma();
         for i in 0..self.envs.len() {
             let row = &outputs[i * width..(i + 1) * width];
-            let taken = self.choose(i, row, sigma, sender)?;
+            let taken = self.choose(i, row, sender)?;
             if let Some(outcome) = self.step_one(i, taken, sender)? {
                 self.end_episode(i, outcome, episodes)?;
             }
@@ -327,12 +313,11 @@ impl Actor {
 
     /// Environment `i`'s action from its network output `row`: ε-greedy over the Q-values
     /// (sending first the transitions that waited for max Q(s', ·), their priority now known),
-    /// a demonstration, or μ(s) with noise of scale `sigma`.
+    /// a demonstration, or μ(s) with Gaussian noise (`actor_critic.noise_sigma`).
     fn choose(
         &mut self,
         i: usize,
         row: &[f32],
-        sigma: f64,
         sender: &mut TransitionSender,
     ) -> Result<ActionTaken> {
         let (command, action_index, q_taken) = match &self.network {
@@ -365,14 +350,8 @@ impl Actor {
                 )
             }
             LearnedNetwork::Policy(_) => {
-                let ddpg = &self.config.ddpg;
-                let action = self.noise[i].perturb(
-                    row,
-                    ddpg.noise,
-                    sigma,
-                    ddpg.ou_theta,
-                    &mut self.explore_rng[i],
-                );
+                let sigma = self.config.actor_critic.noise_sigma;
+                let action = perturb(row, sigma, &mut self.explore_rng[i]);
                 // The transition stores `command.normalized`: exactly this action.
                 (
                     Command::from_normalized(&action, &self.config.robot),
@@ -398,7 +377,7 @@ impl Actor {
         sender: &mut TransitionSender,
     ) -> Result<Option<Outcome>> {
         let discrete = taken.action_index != NO_ACTION_INDEX;
-        let initial_priorities = self.config.actor.initial_priorities;
+        let initial_priorities = self.config.ablation.initial_priorities;
         let (awaiting, version, round) = (&mut self.awaiting[i], self.version, self.round);
         let mut send_error = None;
         let result = step_env(
@@ -753,7 +732,7 @@ mod tests {
                 "test",
             )
             .unwrap();
-            config.ddpg.demonstrations = share;
+            config.actor_critic.demonstrations = share;
             let identity = ActorIdentity {
                 actor_id: 0,
                 actors: 1,

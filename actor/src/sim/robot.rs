@@ -3,7 +3,7 @@
 
 use crate::sim::geometry::{Vec2, rotate};
 use throng_networks::network::project_action;
-use throng_shared::config::RobotConfig;
+use throng_shared::config::{Config, RobotConfig};
 use throng_shared::wire::ACTION_DIM;
 
 /// A body-frame velocity command: forward, leftward (m/s) and turn rate (rad/s).
@@ -68,9 +68,14 @@ pub struct ActionGrid {
 }
 
 impl ActionGrid {
-    /// The grid of `config.actions`.
-    pub fn new(config: &RobotConfig) -> Self {
-        let a = &config.actions;
+    /// The grid of `config.robot.actions`, with `[ablation]`'s stop and turns.
+    pub fn new(config: &Config) -> Self {
+        let a = &config.robot.actions;
+        let turn_rate = if config.turns() {
+            config.ablation.turn_rate
+        } else {
+            0.0
+        };
         let polar = |speed: f64, heading_deg: f64| {
             let (s, c) = heading_deg.to_radians().sin_cos();
             Command {
@@ -88,11 +93,11 @@ impl ActionGrid {
         for &heading in &a.reverse_headings_deg {
             commands.push(polar(a.reverse_speed, heading));
         }
-        if a.stop {
+        if config.ablation.stop_action {
             commands.push(Command::default());
         }
-        if a.turn_rate > 0.0 {
-            for omega in [a.turn_rate, -a.turn_rate] {
+        if turn_rate > 0.0 {
+            for omega in [turn_rate, -turn_rate] {
                 commands.push(Command {
                     vx: 0.0,
                     vy: 0.0,
@@ -209,7 +214,7 @@ mod tests {
     #[test]
     fn the_default_grid_has_strong_sideways_moves_a_slow_reverse_and_no_turns() {
         let config = Config::default();
-        let grid = ActionGrid::new(&config.robot);
+        let grid = ActionGrid::new(&config);
         assert_eq!(grid.len(), config.discrete_actions());
         assert_eq!(grid.len(), 17);
         // No stop: in a scene that does not move it would be absorbing for a greedy policy.

@@ -48,7 +48,7 @@ impl SimLoop {
     pub fn new(config: &Config, env: &mut Env) -> Self {
         env.reset(0);
         Self {
-            grid: ActionGrid::new(&config.robot),
+            grid: ActionGrid::new(config),
             nstep: NStepBuffer::new(config.n_step(), config.gamma()),
             limits: config.robot.clone(),
             step: 0,

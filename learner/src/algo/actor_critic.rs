@@ -12,25 +12,25 @@ use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWrit
 use throng_networks::network::{
     CriticNetwork, NetworkSpec, PolicyNetwork, initialize, project_actions,
 };
-use throng_shared::config::{Config, DdpgConfig};
+use throng_shared::config::Config;
 use throng_shared::seed::{Rng, Stream, derive};
 
-/// A freshly initialised μ, its output layer drawn in ±`ddpg.output_init`.
+/// A freshly initialised μ, its output layer drawn in ±`actor_critic.output_init`.
 pub fn new_policy(config: &Config, device: &Device, rng: &mut Rng) -> PolicyNetwork {
     initialize(
         PolicyNetwork::new(&NetworkSpec::policy(config), device),
         rng,
     )
-    .with_small_output(rng, config.ddpg.output_init)
+    .with_small_output(rng, config.actor_critic.output_init)
 }
 
-/// A freshly initialised critic, its output layer drawn in ±`ddpg.output_init`.
+/// A freshly initialised critic, its output layer drawn in ±`actor_critic.output_init`.
 pub fn new_critic(config: &Config, device: &Device, rng: &mut Rng) -> CriticNetwork {
     initialize(
         CriticNetwork::new(&NetworkSpec::critic(config), device),
         rng,
     )
-    .with_small_output(rng, config.ddpg.output_init)
+    .with_small_output(rng, config.actor_critic.output_init)
 }
 
 /// A critic step toward the target `y` `[B, 1]`: the importance-weighted squared error
@@ -90,14 +90,9 @@ pub fn actor_step(
     optimizer.step(actor, grads).0
 }
 
-/// The critic's optimiser.
-pub fn critic_adam(config: &DdpgConfig) -> Adam {
-    Adam::new(config.critic_learning_rate, config.grad_clip_norm)
-}
-
-/// The actor's optimiser.
-pub fn actor_adam(config: &DdpgConfig) -> Adam {
-    Adam::new(config.actor_learning_rate, config.grad_clip_norm)
+/// An actor's or a critic's optimiser at `learning_rate`, with `[actor_critic]`'s clipping.
+pub fn adam(learning_rate: f64, config: &Config) -> Adam {
+    Adam::new(learning_rate, config.actor_critic.grad_clip_norm)
 }
 
 /// The target action ã = project(μ'(s') + clip(noise, −clip, clip)), `[B, action_dim]`.
@@ -105,7 +100,7 @@ pub fn smoothed_target_action(next_action: Tensor<2>, noise: Tensor<2>, clip: f6
     project_actions(next_action + noise.clamp(-clip, clip))
 }
 
-/// Target-policy smoothing (TD3's, and DDPG's where `ddpg.target_smoothing` asks for it): noise
+/// Target-policy smoothing (TD3's, and DDPG's where `ablation.ddpg_target_smoothing` asks for it): noise
 /// N(0, `td3.policy_noise`) clipped to ±`td3.noise_clip` on μ'(s'), drawn from a generator of
 /// its own, seeded from the run seed and kept in checkpoints.
 #[derive(Debug, Clone)]
@@ -270,7 +265,7 @@ pub(crate) mod tests {
                 let cap = bound.at(config.laser.max_range * f64::from(next_state[i * STATE_DIM]));
                 let twin = next_q.iter().map(|v| v[i]).fold(f32::INFINITY, f32::min);
                 above += usize::from(f64::from(twin) > cap);
-                let target = if config.ddpg.return_cap {
+                let target = if config.ablation.return_cap {
                     twin.min(cap as f32)
                 } else {
                     twin
@@ -388,7 +383,7 @@ pub(crate) mod tests {
                     .saturation
             };
             let before = saturation(&actor);
-            let mut optimizer = actor_adam(&config.ddpg);
+            let mut optimizer = adam(config.ddpg.actor_learning_rate, &config);
             for _ in 0..200 {
                 actor = actor_step(actor, &mut optimizer, &critic, &batch, weight);
             }
@@ -416,14 +411,19 @@ pub(crate) mod tests {
         let before = flatten(&critic.valid());
         let batch = tiny_batch(&config, 16, 0.0, 6);
         let y = batch.reward.clone();
-        let (critic, step) = critic_step(critic, &mut critic_adam(&config.ddpg), &batch, y);
+        let (critic, step) = critic_step(
+            critic,
+            &mut adam(config.ddpg.critic_learning_rate, &config),
+            &batch,
+            y,
+        );
         assert_eq!(step.loss, 0.0);
         assert_eq!(flatten(&critic.valid()), before);
         // and weight 1 moves it.
         let batch = tiny_batch(&config, 16, 1.0, 6);
         let (critic, _) = critic_step(
             critic,
-            &mut critic_adam(&config.ddpg),
+            &mut adam(config.ddpg.critic_learning_rate, &config),
             &batch,
             batch.reward.clone(),
         );
@@ -453,7 +453,12 @@ pub(crate) mod tests {
             .sum::<f32>()
             / 4.0;
         let y = Tensor::<2>::from_data(TensorData::new(y.to_vec(), [4, 1]), &device);
-        let (_, step) = critic_step(critic, &mut critic_adam(&config.ddpg), &batch, y);
+        let (_, step) = critic_step(
+            critic,
+            &mut adam(config.ddpg.critic_learning_rate, &config),
+            &batch,
+            y,
+        );
         assert!(
             (step.loss - expected).abs() < 1e-5,
             "{} vs {expected}",

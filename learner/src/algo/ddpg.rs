@@ -17,10 +17,10 @@
 //! 2. Exploration noise (Gaussian or Ornstein–Uhlenbeck, `ddpg.noise`) is added on the actors.
 //! 3. No L2 weight decay on the critic; gradients clipped by their global norm instead.
 //! 4. The actor's loss adds a small penalty on μ's values before its tanh
-//!    (`ddpg.pre_activation_weight`), so that the tanh cannot saturate (see [`actor_step`]).
+//!    (`actor_critic.pre_activation_weight`), so that the tanh cannot saturate (see [`actor_step`]).
 //! 5. Q'(s', μ'(s')) is capped at the most a return from s' can pay ([`ReturnCap`]), so that the
 //!    single critic's overestimation cannot feed on itself.
-//! 6. Where `ddpg.target_smoothing` asks for it, μ'(s') is smoothed as TD3 smooths it
+//! 6. Where `ablation.ddpg_target_smoothing` asks for it, μ'(s') is smoothed as TD3 smooths it
 //!    ([`TargetSmoothing`]): TD3's other pieces (twin critics, delayed updates) left out.
 //!
 //! The critic and actor steps are shared with TD3 (`actor_critic.rs`).
@@ -28,11 +28,11 @@
 use burn::prelude::*;
 
 use super::actor_critic::{
-    TargetSmoothing, actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy,
-    new_critic, new_policy, policy_diagnostics,
+    TargetSmoothing, actor_step, adam, critic_step, mean_q_of_policy, new_critic, new_policy,
+    policy_diagnostics,
 };
 use super::task::{ReturnCap, capped};
-use super::{Algorithm, PolicyDiagnostics, UpdateOutput, acting_weights, export_safetensors};
+use super::{ActingNetwork, Algorithm, PolicyDiagnostics, UpdateOutput};
 use crate::batch::DeviceBatch;
 use crate::cpu::{Adam, map_parts, soft_update};
 use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
@@ -43,6 +43,7 @@ use throng_shared::seed::Rng;
 /// The DDPG agent.
 pub struct Ddpg {
     config: DdpgConfig,
+    pre_activation_weight: f64,
     actor: PolicyNetwork,
     critic: CriticNetwork,
     actor_target: PolicyNetwork,
@@ -61,24 +62,20 @@ impl Ddpg {
         let critic = new_critic(config, device, rng);
         Self {
             config: config.ddpg.clone(),
+            pre_activation_weight: config.actor_critic.pre_activation_weight,
             actor_target: actor.valid(),
             critic_target: critic.valid(),
             actor,
             critic,
-            actor_optimizer: actor_adam(&config.ddpg),
-            critic_optimizer: critic_adam(&config.ddpg),
+            actor_optimizer: adam(config.ddpg.actor_learning_rate, config),
+            critic_optimizer: adam(config.ddpg.critic_learning_rate, config),
             return_cap: ReturnCap::new(config),
             smoothing: config
-                .ddpg
-                .target_smoothing
+                .ablation
+                .ddpg_target_smoothing
                 .then(|| TargetSmoothing::new(config)),
             updates: 0,
         }
-    }
-
-    /// The network the actors act with (a plain copy of μ).
-    pub fn acting_network(&self) -> PolicyNetwork {
-        self.actor.valid()
     }
 }
 
@@ -117,7 +114,7 @@ impl Algorithm for Ddpg {
             &mut self.actor_optimizer,
             &self.critic,
             batch,
-            self.config.pre_activation_weight,
+            self.pre_activation_weight,
         );
 
         // 5. Soft target updates.
@@ -134,16 +131,9 @@ impl Algorithm for Ddpg {
         self.updates
     }
 
-    fn is_continuous(&self) -> bool {
-        true
-    }
-
-    fn acting_weights(&self) -> (Vec<f32>, u64) {
-        acting_weights(&self.acting_network())
-    }
-
-    fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
-        export_safetensors(&self.acting_network(), path)
+    /// A plain copy of μ.
+    fn acting_network(&self) -> ActingNetwork {
+        ActingNetwork::Policy(self.actor.valid())
     }
 
     /// Mean Q(s, μ(s)) over the given states.
@@ -237,7 +227,7 @@ mod tests {
         // the priorities are those of the capped target; without it, of the raw one.
         for return_cap in [true, false] {
             let mut config = tiny_config("ddpg");
-            config.ddpg.return_cap = return_cap;
+            config.ablation.return_cap = return_cap;
             let (mut agent, batch, expected, above) = steep_target_case(&config, 41, |a| a);
             assert_close(&agent.update(&batch).td_abs, &expected);
             assert!(above > 0, "no target above the cap");
@@ -252,8 +242,8 @@ mod tests {
         let mut priorities = Vec::new();
         for target_smoothing in [false, true] {
             let mut config = tiny_config("ddpg");
-            config.ddpg.return_cap = false;
-            config.ddpg.target_smoothing = target_smoothing;
+            config.ablation.return_cap = false;
+            config.ablation.ddpg_target_smoothing = target_smoothing;
             let (mut agent, batch, expected, _) = steep_target_case(&config, 61, |a| {
                 if target_smoothing {
                     TargetSmoothing::new(&config).draw(&a).smooth(a, 0)
@@ -278,7 +268,7 @@ mod tests {
         // fresh agent (another initial seed), the next update reports the same priorities.
         let device = training_device(Backend::Flex);
         let mut config = tiny_config("ddpg");
-        config.ddpg.target_smoothing = true;
+        config.ablation.ddpg_target_smoothing = true;
         let batch = tiny_batch(&config, 16, 1.0, 72);
         let mut agent = Ddpg::new(&config, &device, &mut Rng::new(71));
         agent.update(&batch);

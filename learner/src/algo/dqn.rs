@@ -17,7 +17,7 @@
 
 use burn::prelude::*;
 
-use super::{Algorithm, UpdateOutput, acting_weights, export_safetensors};
+use super::{ActingNetwork, Algorithm, UpdateOutput};
 use crate::batch::DeviceBatch;
 use crate::cpu::{Adam, gradients_by_parts, huber};
 use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
@@ -43,6 +43,8 @@ pub fn td_target(
 /// The DQN agent: online and target networks and the optimiser.
 pub struct Dqn {
     config: DqnConfig,
+    /// Double DQN's target (`ablation.double_dqn`).
+    double: bool,
     online: QNetwork,
     target: QNetwork,
     optimizer: Adam,
@@ -56,16 +58,12 @@ impl Dqn {
         let online = initialize(QNetwork::new(&NetworkSpec::q_network(config), device), rng);
         Self {
             config: config.dqn.clone(),
+            double: config.ablation.double_dqn,
             target: online.valid(),
             online,
             optimizer: Adam::new(config.dqn.learning_rate, config.dqn.grad_clip_norm),
             updates: 0,
         }
-    }
-
-    /// The network the actors act with (a plain copy of the online network).
-    pub fn acting_network(&self) -> QNetwork {
-        self.online.valid()
     }
 }
 
@@ -75,7 +73,7 @@ impl Algorithm for Dqn {
     fn update(&mut self, batch: &DeviceBatch) -> UpdateOutput {
         let c = &self.config;
         let target = &self.target;
-        let online_next = c.double.then(|| self.online.valid());
+        let online_next = self.double.then(|| self.online.valid());
         let n = batch.len() as f64;
         let (grads, loss, parts) = gradients_by_parts(&self.online, batch, |online, piece, _| {
             // 2. y = R + γ^k Q̂(s', a*), computed without gradients.
@@ -118,20 +116,14 @@ impl Algorithm for Dqn {
         self.updates
     }
 
-    fn is_continuous(&self) -> bool {
-        false
-    }
-
-    fn acting_weights(&self) -> (Vec<f32>, u64) {
-        acting_weights(&self.acting_network())
-    }
-
-    fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
-        export_safetensors(&self.acting_network(), path)
+    /// A plain copy of the online network.
+    fn acting_network(&self) -> ActingNetwork {
+        ActingNetwork::Q(self.online.valid())
     }
 
     fn mean_q(&self, scans: Tensor<3>, state: Tensor<2>) -> f32 {
-        self.acting_network()
+        self.online
+            .valid()
             .forward(scans, state)
             .max_dim(1)
             .mean()

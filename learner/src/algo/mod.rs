@@ -11,6 +11,7 @@ use burn::store::{ModuleSnapshot, SafetensorsStore};
 
 use crate::batch::DeviceBatch;
 use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
+use throng_networks::network::{PolicyNetwork, QNetwork};
 use throng_networks::weights;
 
 pub mod actor_critic;
@@ -28,14 +29,8 @@ pub trait Algorithm: Send {
     /// Updates performed.
     fn updates(&self) -> u64;
 
-    /// Whether the policy is continuous (DDPG, TD3).
-    fn is_continuous(&self) -> bool;
-
-    /// The acting network's parameters (flat) and layout id, as published to the actors.
-    fn acting_weights(&self) -> (Vec<f32>, u64);
-
-    /// Writes the acting network as safetensors, loadable outside throng.
-    fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String>;
+    /// The network the actors act with, a plain (non-autodiff) copy.
+    fn acting_network(&self) -> ActingNetwork;
 
     /// The Q diagnostic (the thesis's Fig. 4.3) over `scans`/`state`: mean max_a Q(s, a) for
     /// DQN, the (first) critic's mean Q(s, μ(s)) for DDPG and TD3.
@@ -112,19 +107,41 @@ pub struct PolicyDiagnostics {
     pub saturation: f32,
 }
 
-/// `network`'s parameters (flat) and layout id.
-fn acting_weights<M: Module>(network: &M) -> (Vec<f32>, u64) {
-    (weights::flatten(network), weights::layout_id(network))
+/// The network the actors act with: DQN's Q-network or DDPG's and TD3's μ.
+pub enum ActingNetwork {
+    /// Q(s, ·) over the discrete grid.
+    Q(QNetwork),
+    /// μ(s), a continuous command.
+    Policy(PolicyNetwork),
 }
 
-/// Writes `network` as safetensors at `path`.
-fn export_safetensors<M: Module>(network: &M, path: &std::path::Path) -> Result<(), String> {
-    // burn's default metadata is a hash map written in random order; one entry keeps the file
-    // a function of the weights.
-    let mut store = SafetensorsStore::from_file(path)
-        .clear_metadata()
-        .metadata("producer", "throng");
-    network.save_into(&mut store).map_err(|e| format!("{e:?}"))
+impl ActingNetwork {
+    /// Its parameters (flat) and layout id, as published to the actors.
+    pub fn weights(&self) -> (Vec<f32>, u64) {
+        fn of<M: Module>(network: &M) -> (Vec<f32>, u64) {
+            (weights::flatten(network), weights::layout_id(network))
+        }
+        match self {
+            ActingNetwork::Q(q) => of(q),
+            ActingNetwork::Policy(mu) => of(mu),
+        }
+    }
+
+    /// Writes it as safetensors at `path`, loadable outside throng.
+    pub fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
+        fn save<M: Module>(network: &M, path: &std::path::Path) -> Result<(), String> {
+            // burn's default metadata is a hash map written in random order; one entry keeps
+            // the file a function of the weights.
+            let mut store = SafetensorsStore::from_file(path)
+                .clear_metadata()
+                .metadata("producer", "throng");
+            network.save_into(&mut store).map_err(|e| format!("{e:?}"))
+        }
+        match self {
+            ActingNetwork::Q(q) => save(q, path),
+            ActingNetwork::Policy(mu) => save(mu, path),
+        }
+    }
 }
 
 #[cfg(test)]

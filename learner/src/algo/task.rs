@@ -6,7 +6,7 @@ use burn::prelude::*;
 use throng_shared::config::Config;
 use throng_shared::wire::state as layout;
 
-/// The most a return from a state can pay (`ddpg.return_cap`), from the distance d left to the
+/// The most a return from a state can pay (`ablation.return_cap`), from the distance d left to the
 /// waypoint alone. The robot covers at most v = max_speed · step_time per control step, so it
 /// cannot arrive before step K = ⌈(d − tol) / v⌉ − 1 (counted from 0: the arrival step's reward
 /// holds the bonus), and its progress, p per metre, is worth the most when it comes first:
@@ -36,17 +36,17 @@ pub struct ReturnCap {
 }
 
 impl ReturnCap {
-    /// The cap of `config`'s reward, if `ddpg.return_cap` asks for one.
+    /// The cap of `config`'s reward, if `ablation.return_cap` asks for one.
     pub fn new(config: &Config) -> Option<Self> {
-        config.ddpg.return_cap.then(|| Self::of(config))
+        config.ablation.return_cap.then(|| Self::of(config))
     }
 
-    /// The cap of `config`'s reward, whether or not `ddpg.return_cap` asks for it.
+    /// The cap of `config`'s reward, whether or not `ablation.return_cap` asks for it.
     pub fn of(config: &Config) -> Self {
         Self {
             arrival: config.reward.arrival.max(0.0),
             progress: config.reward.progress,
-            gamma: config.ddpg.gamma,
+            gamma: config.gamma(),
             step: config.robot.max_speed * config.episode.step_time,
             goal_tolerance: config.episode.goal_tolerance,
             max_range: config.laser.max_range,
@@ -138,7 +138,7 @@ mod tests {
             (values[0] - 17.6126).abs() < 1e-4 && values[1] == 10.0,
             "{values:?}"
         );
-        config.ddpg.return_cap = false;
+        config.ablation.return_cap = false;
         assert_eq!(ReturnCap::new(&config), None);
     }
 }

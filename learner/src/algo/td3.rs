@@ -20,16 +20,16 @@
 use burn::prelude::*;
 
 use super::actor_critic::{
-    TargetSmoothing, actor_adam, actor_step, critic_adam, critic_step, mean_q_of_policy,
-    new_critic, new_policy, policy_diagnostics,
+    TargetSmoothing, actor_step, adam, critic_step, mean_q_of_policy, new_critic, new_policy,
+    policy_diagnostics,
 };
 use super::task::{ReturnCap, capped};
-use super::{Algorithm, PolicyDiagnostics, UpdateOutput, acting_weights, export_safetensors};
+use super::{ActingNetwork, Algorithm, PolicyDiagnostics, UpdateOutput};
 use crate::batch::DeviceBatch;
 use crate::cpu::{Adam, map_parts, soft_update};
 use crate::train::checkpoint::{CheckpointError, CheckpointReader, CheckpointWriter};
 use throng_networks::network::{CriticNetwork, PolicyNetwork};
-use throng_shared::config::{Config, DdpgConfig, Td3Config};
+use throng_shared::config::{Config, Td3Config};
 use throng_shared::seed::Rng;
 
 /// The clipped double-Q target y = R + γ^k · min(Q'₁, Q'₂), all `[B, 1]`.
@@ -44,8 +44,8 @@ pub fn twin_target(
 
 /// The TD3 agent.
 pub struct Td3 {
-    config: DdpgConfig,
-    td3: Td3Config,
+    config: Td3Config,
+    pre_activation_weight: f64,
     actor: PolicyNetwork,
     critics: [CriticNetwork; 2],
     actor_target: PolicyNetwork,
@@ -66,23 +66,21 @@ impl Td3 {
             new_critic(config, device, rng),
         ];
         Self {
-            config: config.ddpg.clone(),
-            td3: config.td3.clone(),
+            config: config.td3.clone(),
+            pre_activation_weight: config.actor_critic.pre_activation_weight,
             actor_target: actor.valid(),
             critic_targets: [critics[0].valid(), critics[1].valid()],
             actor,
             critics,
-            actor_optimizer: actor_adam(&config.ddpg),
-            critic_optimizers: [critic_adam(&config.ddpg), critic_adam(&config.ddpg)],
+            actor_optimizer: adam(config.td3.actor_learning_rate, config),
+            critic_optimizers: [
+                adam(config.td3.critic_learning_rate, config),
+                adam(config.td3.critic_learning_rate, config),
+            ],
             smoothing: TargetSmoothing::new(config),
             return_cap: ReturnCap::new(config),
             updates: 0,
         }
-    }
-
-    /// The network the actors act with (a plain copy of μ).
-    pub fn acting_network(&self) -> PolicyNetwork {
-        self.actor.valid()
     }
 }
 
@@ -127,13 +125,13 @@ impl Algorithm for Td3 {
         self.updates += 1;
 
         // 5. Delayed: the actor along Q₁, then the soft target updates.
-        if self.updates.is_multiple_of(self.td3.policy_delay) {
+        if self.updates.is_multiple_of(c.policy_delay) {
             self.actor = actor_step(
                 self.actor.clone(),
                 &mut self.actor_optimizer,
                 &self.critics[0],
                 batch,
-                c.pre_activation_weight,
+                self.pre_activation_weight,
             );
             self.actor_target = soft_update(self.actor_target.clone(), &self.actor.valid(), c.tau);
             for (target, critic) in self.critic_targets.iter_mut().zip(&self.critics) {
@@ -148,16 +146,9 @@ impl Algorithm for Td3 {
         self.updates
     }
 
-    fn is_continuous(&self) -> bool {
-        true
-    }
-
-    fn acting_weights(&self) -> (Vec<f32>, u64) {
-        acting_weights(&self.acting_network())
-    }
-
-    fn export_safetensors(&self, path: &std::path::Path) -> Result<(), String> {
-        export_safetensors(&self.acting_network(), path)
+    /// A plain copy of μ.
+    fn acting_network(&self) -> ActingNetwork {
+        ActingNetwork::Policy(self.actor.valid())
     }
 
     /// Mean Q₁(s, μ(s)) over the given states.
@@ -251,7 +242,7 @@ mod tests {
         let device = training_device(Backend::Flex);
         for return_cap in [true, false] {
             let mut config = tiny_config("td3");
-            config.ddpg.return_cap = return_cap;
+            config.ablation.return_cap = return_cap;
             config.td3.policy_noise = 0.0;
             let batch = tiny_batch(&config, 32, 1.0, 52);
             let mut agent = Td3::new(&config, &device, &mut Rng::new(51));
@@ -287,21 +278,21 @@ mod tests {
         let device = training_device(Backend::Flex);
         let mut agent = Td3::new(&config, &device, &mut Rng::new(1));
         let batch = tiny_batch(&config, 16, 1.0, 2);
-        let actor0 = flatten(&agent.acting_network());
+        let actor0 = flatten(&agent.actor.valid());
         let target0 = flatten(&agent.critic_targets[0]);
         let critic0 = flatten(&agent.critics[0].valid());
 
         agent.update(&batch); // update 1: critics only
-        assert_eq!(flatten(&agent.acting_network()), actor0);
+        assert_eq!(flatten(&agent.actor.valid()), actor0);
         assert_eq!(flatten(&agent.critic_targets[0]), target0);
         let critic1 = flatten(&agent.critics[0].valid());
         assert_ne!(critic1, critic0);
 
         agent.update(&batch); // update 2: actor and targets too
-        let actor2 = flatten(&agent.acting_network());
+        let actor2 = flatten(&agent.actor.valid());
         assert_ne!(actor2, actor0);
         // The soft update moved each target parameter by τ of its gap to the critic.
-        let tau = config.ddpg.tau as f32;
+        let tau = config.td3.tau as f32;
         let critic2 = flatten(&agent.critics[0].valid());
         let target2 = flatten(&agent.critic_targets[0]);
         for ((t2, t0), c2) in target2.iter().zip(&target0).zip(&critic2) {

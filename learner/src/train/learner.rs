@@ -129,7 +129,8 @@ impl Learner {
         self.agent.save(&mut w)?;
         w.json("state.json", &self.state)?;
         w.bytes("config.toml", self.config.to_toml().as_bytes())?;
-        let (values, layout_id) = self.agent.acting_weights();
+        let acting = self.agent.acting_network();
+        let (values, layout_id) = acting.weights();
         let policy = PolicyFile {
             config: self.config.clone(),
             header: weights::header(&values, layout_id, self.publication()),
@@ -137,10 +138,7 @@ impl Learner {
         };
         policy.write(&w.dir().join(POLICY_FILE))?;
         w.adopt(POLICY_FILE)?;
-        match self
-            .agent
-            .export_safetensors(&w.dir().join("policy.safetensors"))
-        {
+        match acting.export_safetensors(&w.dir().join("policy.safetensors")) {
             Ok(()) => w.adopt("policy.safetensors")?,
             Err(e) => tracing::warn!("safetensors export failed: {e}"),
         }
@@ -161,7 +159,7 @@ impl Learner {
 
     fn publish_weights(&mut self, publisher: &Publisher<Ipc, [f32], WeightsHeader>) -> Result<()> {
         self.state.weights_version += 1;
-        let (values, layout_id) = self.agent.acting_weights();
+        let (values, layout_id) = self.agent.acting_network().weights();
         let mut sample = publisher
             .loan_slice_uninit(values.len())
             .context("loaning a weights sample")?;
@@ -241,7 +239,7 @@ impl Learner {
     /// Opens the loop's services and files, publishes the initial (or resumed) weights (the
     /// actors act only once weights arrive) and starts the sampling thread.
     fn start(&mut self, node: &Node<Ipc>, ns: &RunNamespace) -> Result<Session> {
-        let (values, _) = self.agent.acting_weights();
+        let (values, _) = self.agent.acting_network().weights();
         let ports = Ports::open(node, ns, &self.config, values.len())?;
         let metrics = MetricsWriter::open(&self.run_dir.metrics_file())
             .with_context(|| format!("opening {}", self.run_dir.metrics_file().display()))?;
@@ -473,7 +471,7 @@ impl Learner {
         s.fixed_states.gather(
             &fetched.batch,
             self.config.laser.max_range,
-            self.agent.is_continuous(),
+            self.config.run.algorithm.is_continuous(),
         );
         let out = timed(&mut s.period.spent.update, || self.update(&fetched.batch));
         timed(&mut s.period.spent.priorities, || {

@@ -4,26 +4,43 @@ use serde::{Deserialize, Serialize};
 
 use super::checker::Checker;
 
+/// `[pedestrians]`: the people and their Helbing–Molnár social force.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct PedestrianConfig {
+    /// Body radius (m).
     pub radius: f64,
+    /// Relaxation time toward the desired velocity (s).
     pub tau: f64,
+    /// Strength V0 of the pedestrian repulsion V0·exp(−b/σ) (m²/s²).
     pub v0: f64,
+    /// Range σ of the pedestrian repulsion (m).
     pub sigma: f64,
+    /// The other's step Δt taken into the repulsion's ellipse (s).
     pub step_time_ellipse: f64,
+    /// Strength U0 of the wall repulsion U0·exp(−d/R) (m²/s²).
     pub u0: f64,
+    /// Range R of the wall repulsion (m).
     pub wall_range: f64,
+    /// Field of view (degrees); forces from behind it are weakened.
     pub fov_deg: f64,
+    /// Weight of forces from outside the field of view.
     pub out_of_view_factor: f64,
+    /// Mean of the desired speed's normal distribution (m/s).
     pub speed_mean: f64,
+    /// Standard deviation of the desired speed (m/s).
     pub speed_std: f64,
+    /// Lower clip of the desired speed (m/s).
     pub speed_min: f64,
+    /// Upper clip of the desired speed (m/s).
     pub speed_max: f64,
+    /// Speed cap as a multiple of the desired speed.
     pub max_speed_factor: f64,
+    /// Interactions beyond this centre distance are skipped (m).
     pub interaction_range: f64,
+    /// Integration sub-steps per control step.
     pub substeps: u32,
+    /// A pedestrian within this distance of its goal picks the next one (m).
     pub goal_tolerance: f64,
 }
 
@@ -72,23 +89,31 @@ pub enum CrowdModel {
     Orca,
 }
 
+/// `[crowd]`: the model that moves the people.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct CrowdConfig {
+    /// Social force or ORCA.
     pub model: CrowdModel,
+    /// ORCA's parameters.
     pub orca: OrcaConfig,
 }
 
+/// `[crowd.orca]`: optimal reciprocal collision avoidance (van den Berg et al. 2011).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct OrcaConfig {
+    /// Every pedestrian's preferred speed, also their limit (m/s).
     pub preferred_speed: f64,
+    /// Only others within this distance are avoided (m).
     pub neighbor_distance: f64,
+    /// Only this many nearest others are avoided.
     pub max_neighbors: u32,
+    /// Velocities are collision-free against others for this long (s).
     pub time_horizon: f64,
+    /// ... and against walls for this long (s).
     pub time_horizon_walls: f64,
+    /// Added to every body's radius in the avoidance, not in contact (m).
     pub safety_space: f64,
 }
 

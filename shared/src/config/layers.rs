@@ -32,7 +32,7 @@ pub(super) fn sets_key(layer: &toml::Table, key: &str) -> bool {
 }
 
 /// Turns `a.b.c=value` into the table `{a = {b = {c = value}}}`. A value that is not TOML but a
-/// bare word (`exploration.schedule=linear`) is taken as that string.
+/// bare word (`ablation.epsilon_schedule=linear`) is taken as that string.
 pub(super) fn parse_override(item: &str) -> Result<toml::Table, ConfigError> {
     let origin = format!("--set {item}");
     let Some((key, value)) = item.split_once('=') else {

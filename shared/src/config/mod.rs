@@ -25,6 +25,7 @@ mod layers;
 mod learning;
 mod protocol;
 mod replay;
+mod retired;
 mod robot;
 mod run;
 mod scenario;
@@ -34,8 +35,8 @@ mod tests;
 pub use checker::Checker;
 pub use crowd::{CrowdConfig, CrowdModel, OrcaConfig, PedestrianConfig};
 pub use learning::{
-    ActionNoise, Algorithm, DdpgConfig, DqnConfig, EpsilonSchedule, ExplorationConfig,
-    NetworkConfig, Td3Config,
+    AblationConfig, ActorCriticConfig, Algorithm, DdpgConfig, DqnConfig, EpsilonSchedule,
+    ExplorationConfig, NetworkConfig, Td3Config,
 };
 pub use protocol::{MixConfig, MixWorld, Protocol};
 pub use replay::{CorruptSnapshot, ReplayConfig, TableKind};
@@ -103,7 +104,7 @@ pub struct ConfigFiles {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Override one key (repeatable): `--set scenario.pedestrians=5`; a bare word is a string
-    /// (`--set exploration.schedule=linear`); lists and tables are TOML
+    /// (`--set ablation.epsilon_schedule=linear`); lists and tables are TOML
     /// (`--set 'network.hidden=[256, 256]'`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
@@ -120,7 +121,7 @@ impl ConfigFiles {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ConfigArgs {
     #[command(flatten)]
-    #[allow(missing_docs)]
+    /// `--config` and `--set`.
     pub files: ConfigFiles,
     /// The run seed (default: run.seed of the configuration).
     #[arg(long)]
@@ -143,29 +144,53 @@ impl ConfigArgs {
 /// default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct Config {
+    /// `[run]`.
     pub run: RunConfig,
+    /// `[lockstep]`.
     pub lockstep: LockstepConfig,
+    /// `[episode]`.
     pub episode: EpisodeConfig,
+    /// `[scenario]`.
     pub scenario: ScenarioConfig,
+    /// `[mix]`.
     pub mix: MixConfig,
+    /// `[pedestrians]`.
     pub pedestrians: PedestrianConfig,
+    /// `[crowd]`.
     pub crowd: CrowdConfig,
+    /// `[robot]`.
     pub robot: RobotConfig,
+    /// `[laser]`.
     pub laser: LaserConfig,
+    /// `[reward]`.
     pub reward: RewardConfig,
+    /// `[baseline]`.
     pub baseline: BaselineConfig,
+    /// `[network]`.
     pub network: NetworkConfig,
+    /// `[dqn]`.
     pub dqn: DqnConfig,
+    /// `[exploration]`.
     pub exploration: ExplorationConfig,
+    /// `[actor_critic]`.
+    pub actor_critic: ActorCriticConfig,
+    /// `[ddpg]`.
     pub ddpg: DdpgConfig,
+    /// `[td3]`.
     pub td3: Td3Config,
+    /// `[actor]`.
     pub actor: ActorConfig,
+    /// `[replay]`.
     pub replay: ReplayConfig,
+    /// `[learner]`.
     pub learner: LearnerConfig,
+    /// `[curriculum]`.
     pub curriculum: CurriculumConfig,
+    /// `[services]`.
     pub services: ServicesConfig,
+    /// `[ablation]`.
+    pub ablation: AblationConfig,
 }
 
 /// Appends to `lines` each leaf of `ours` (under `prefix`) that `defaults` lacks or holds
@@ -239,15 +264,41 @@ impl Config {
         for item in overrides {
             layers.push((parse_override(item)?, format!("--set {item}")));
         }
-        Self::from_layers(layers, &origin)
+        Self::from_user_layers(layers, &origin)
     }
 
     /// Parses one TOML document laid over the defaults.
     pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
-        Self::from_layers(
+        Self::from_user_layers(
             vec![(parse_table(text, origin)?, origin.to_string())],
             origin,
         )
+    }
+
+    /// Parses a configuration an earlier build may have written (the one embedded in a policy
+    /// file or an evaluation record): retired keys are carried over to today's (`retired.rs`)
+    /// instead of refused.
+    pub fn from_saved_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let mut table = parse_table(text, origin)?;
+        retired::carry_over(&mut table, origin)?;
+        Self::from_layers(vec![(table, origin.to_string())], origin)
+    }
+
+    /// `layers` a user wrote, refused where one names a retired key, laid over the defaults.
+    fn from_user_layers(
+        layers: Vec<(toml::Table, String)>,
+        origin: &str,
+    ) -> Result<Config, ConfigError> {
+        let td3 = layers
+            .iter()
+            .rev()
+            .find_map(|(layer, _)| retired::get(layer, "run.algorithm"))
+            .and_then(toml::Value::as_str)
+            == Some("td3");
+        for (layer, layer_origin) in &layers {
+            retired::refuse_retired(layer, layer_origin, td3)?;
+        }
+        Self::from_layers(layers, origin)
     }
 
     fn from_layers(
@@ -297,25 +348,31 @@ impl Config {
         lines
     }
 
-    /// Number of discrete commands in the action grid.
+    /// Number of discrete commands in the action grid: every forward heading at every speed,
+    /// the reverse headings, and the ablation's stop and two turns.
     pub fn discrete_actions(&self) -> usize {
-        self.robot.actions.commands()
+        let a = &self.robot.actions;
+        a.speeds.len() * a.headings_deg.len()
+            + a.reverse_headings_deg.len()
+            + usize::from(self.ablation.stop_action)
+            + if self.turns() { 2 } else { 0 }
+    }
+
+    /// Whether the robot may turn (`ablation.turn_rate`).
+    pub fn turns(&self) -> bool {
+        self.robot.max_turn_rate > 0.0 && self.ablation.turn_rate > 0.0
     }
 
     /// Dimension of a continuous command: (v_x, v_y), plus ω when turning is allowed.
     pub fn continuous_action_dim(&self) -> usize {
-        if self.robot.max_turn_rate > 0.0 && self.robot.actions.turn_rate > 0.0 {
-            3
-        } else {
-            2
-        }
+        if self.turns() { 3 } else { 2 }
     }
 
     /// n of the n-step returns of the configured algorithm.
     pub fn n_step(&self) -> usize {
         match self.run.algorithm {
             Algorithm::Dqn => self.dqn.n_step,
-            Algorithm::Ddpg | Algorithm::Td3 => self.ddpg.n_step,
+            Algorithm::Ddpg | Algorithm::Td3 => self.actor_critic.n_step,
         }
     }
 
@@ -323,7 +380,8 @@ impl Config {
     pub fn gamma(&self) -> f64 {
         match self.run.algorithm {
             Algorithm::Dqn => self.dqn.gamma,
-            Algorithm::Ddpg | Algorithm::Td3 => self.ddpg.gamma,
+            Algorithm::Ddpg => self.ddpg.gamma,
+            Algorithm::Td3 => self.td3.gamma,
         }
     }
 
@@ -331,7 +389,7 @@ impl Config {
     pub fn batch_size(&self) -> usize {
         match self.run.algorithm {
             Algorithm::Dqn => self.dqn.batch_size,
-            Algorithm::Ddpg | Algorithm::Td3 => self.ddpg.batch_size,
+            Algorithm::Ddpg | Algorithm::Td3 => self.actor_critic.batch_size,
         }
     }
 
@@ -363,6 +421,7 @@ impl Config {
         c.section("network", |c| self.network.check(c, self.laser.beams()));
         c.section("dqn", |c| self.dqn.check(c));
         c.section("exploration", |c| self.exploration.check(c));
+        c.section("actor_critic", |c| self.actor_critic.check(c));
         c.section("ddpg", |c| self.ddpg.check(c));
         c.section("td3", |c| self.td3.check(c));
         c.section("actor", |c| self.actor.check(c));
@@ -374,6 +433,19 @@ impl Config {
         c.section("curriculum", |c| self.curriculum.check(c));
         c.section("services", |c| self.services.check(c));
         c.section("lockstep", |c| self.lockstep.check(c));
+        c.section("ablation", |c| self.ablation.check(c));
+        c.section("robot", |c| {
+            c.require(
+                "actions",
+                self.discrete_actions() >= 2,
+                "must define at least two commands",
+            );
+            c.require(
+                "max_turn_rate",
+                self.ablation.turn_rate <= self.robot.max_turn_rate,
+                "must be at least ablation.turn_rate",
+            );
+        });
         c.finish()
     }
 }

@@ -24,22 +24,33 @@ pub enum CorruptSnapshot {
     Exit,
 }
 
+/// `[replay]`: the table, its sampling, rate limiter and snapshots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct ReplayConfig {
-    pub table: TableKind,
+    /// Transitions stored.
     pub capacity: usize,
+    /// Priority exponent α.
     pub alpha: f64,
+    /// Importance-weight exponent β at the start.
     pub beta_start: f64,
+    /// ... and at the end.
     pub beta_end: f64,
+    /// Sampled transitions over which β rises.
     pub beta_samples: u64,
+    /// Added to every |δ| so that no priority is 0.
     pub priority_epsilon: f64,
+    /// Sampling starts at this many stored transitions.
     pub min_size: usize,
+    /// The rate limiter's target ratio.
     pub samples_per_insert: f64,
+    /// Its tolerance, in samples.
     pub error_buffer: f64,
+    /// Whether snapshots are written.
     pub snapshot: bool,
+    /// Snapshot every this many seconds (0 = only at shutdown).
     pub snapshot_interval: f64,
+    /// What a corrupt snapshot does at start.
     pub on_corrupt_snapshot: CorruptSnapshot,
 }
 

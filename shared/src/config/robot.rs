@@ -6,38 +6,36 @@ use serde::{Deserialize, Serialize};
 use super::checker::Checker;
 use crate::wire::MAX_BEAMS;
 
+/// `[robot]`: the robot's body and limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct RobotConfig {
+    /// Body radius (m).
     pub radius: f64,
+    /// Speed limit (m/s).
     pub max_speed: f64,
+    /// Turn-rate limit (rad/s).
     pub max_turn_rate: f64,
+    /// Acceleration limit (m/s²).
     pub max_accel: f64,
+    /// Angular acceleration limit (rad/s²).
     pub max_turn_accel: f64,
+    /// The discrete command grid (DQN).
     pub actions: ActionGridConfig,
 }
 
+/// `[robot.actions]`: the discrete command grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct ActionGridConfig {
+    /// Forward speeds (m/s), each at every heading.
     pub speeds: Vec<f64>,
+    /// Forward headings, body frame (degrees, 0 = ahead, 90 = left).
     pub headings_deg: Vec<f64>,
+    /// Speed of the reverse commands (m/s).
     pub reverse_speed: f64,
+    /// Reverse headings (degrees).
     pub reverse_headings_deg: Vec<f64>,
-    pub stop: bool,
-    pub turn_rate: f64,
-}
-
-impl ActionGridConfig {
-    /// Number of discrete commands in the grid.
-    pub fn commands(&self) -> usize {
-        self.speeds.len() * self.headings_deg.len()
-            + self.reverse_headings_deg.len()
-            + usize::from(self.stop)
-            + if self.turn_rate > 0.0 { 2 } else { 0 }
-    }
 }
 
 impl RobotConfig {
@@ -62,28 +60,23 @@ impl RobotConfig {
                 a.reverse_speed > 0.0 && a.reverse_speed <= self.max_speed,
                 "must be in (0, robot.max_speed]",
             );
-            c.require(
-                "turn_rate",
-                a.turn_rate >= 0.0 && a.turn_rate <= self.max_turn_rate,
-                "must be in [0, robot.max_turn_rate]",
-            );
         });
-        c.require(
-            "actions",
-            a.commands() >= 2,
-            "must define at least two commands",
-        );
     }
 }
 
+/// `[laser]`: the 2D laser scanner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct LaserConfig {
+    /// Field of view (degrees).
     pub fov_deg: f64,
+    /// Angle between beams (degrees).
     pub resolution_deg: f64,
+    /// Range (m); a beam that hits nothing reads this.
     pub max_range: f64,
+    /// Standard deviation of Gaussian range noise (m).
     pub noise_std: f64,
+    /// Probability that a beam returns nothing.
     pub dropout: f64,
 }
 
@@ -125,16 +118,23 @@ impl LaserConfig {
     }
 }
 
+/// `[reward]`: the reward function.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct RewardConfig {
+    /// Per metre closed toward the waypoint.
     pub progress: f64,
+    /// On reaching the waypoint.
     pub arrival: f64,
+    /// On touching a person (the episode ends).
     pub person_collision: f64,
+    /// On touching a wall (the episode ends).
     pub wall_collision: f64,
+    /// Edge gap under which discomfort is paid (m).
     pub discomfort_distance: f64,
+    /// Discomfort per step: −(distance − gap) · weight.
     pub discomfort_weight: f64,
+    /// Paid every step.
     pub time_penalty: f64,
 }
 
@@ -156,15 +156,21 @@ impl RewardConfig {
     }
 }
 
+/// `[baseline]`: the Social Force robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct BaselineConfig {
+    /// Relaxation time toward the waypoint at full speed (s).
     pub tau: f64,
+    /// A of the repulsion A·exp((r − d)/B) from people (m/s²).
     pub person_strength: f64,
+    /// B of the repulsion from people (m).
     pub person_range: f64,
+    /// A of the repulsion from walls (m/s²).
     pub wall_strength: f64,
+    /// B of the repulsion from walls (m).
     pub wall_range: f64,
+    /// The Social Force and ORCA robots see people whose edge is within this (m; 0 = everyone).
     pub sensor_range: f64,
 }
 

@@ -8,22 +8,29 @@ use serde::{Deserialize, Serialize};
 use super::checker::Checker;
 use super::learning::Algorithm;
 
+/// `[run]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct RunConfig {
+    /// The run seed: every random choice derives from it.
     pub seed: u64,
+    /// The learning method.
     pub algorithm: Algorithm,
+    /// Where runs/<run-id>/ is created.
     pub runs_dir: PathBuf,
 }
 
+/// `[lockstep]`: the reproducible mode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct LockstepConfig {
+    /// Whether the run is in lockstep.
     pub enabled: bool,
+    /// Env steps of each actor per round.
     pub steps_per_round: u64,
+    /// Learner updates per round.
     pub updates_per_round: u64,
+    /// Stop after this many rounds (0 = until stopped).
     pub rounds: u64,
 }
 
@@ -36,14 +43,17 @@ impl LockstepConfig {
     }
 }
 
+/// `[actor]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct ActorConfig {
+    /// Environments stepped together, one batched forward pass.
     pub envs: usize,
+    /// Pull new weights every this many env steps per environment.
     pub weights_poll_steps: u64,
-    pub initial_priorities: bool,
+    /// Transitions held while no replay server listens.
     pub retry_buffer: usize,
+    /// Run under SCHED_IDLE, never preempting the learner.
     pub yield_to_learner: bool,
 }
 
@@ -65,22 +75,35 @@ pub enum Backend {
     Ndarray,
 }
 
+/// `[learner]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct LearnerConfig {
+    /// The burn CPU backend.
     pub backend: Backend,
+    /// Publish weights every this many updates.
     pub publish_interval: u64,
+    /// Write a metrics record every this many seconds.
     pub report_interval: f64,
+    /// Checkpoint every this many updates.
     pub checkpoint_interval: u64,
+    /// ... and at least every this many seconds (0 = only by updates).
     pub checkpoint_seconds: f64,
+    /// Checkpoints kept.
     pub keep_checkpoints: usize,
+    /// Stop after this many updates (0 = until stopped).
     pub max_updates: u64,
+    /// Batches fetched ahead on the sampling thread.
     pub prefetch: usize,
+    /// Pieces each update's batch is split into, one per core.
     pub batch_parts: usize,
+    /// Greedy evaluation every this many updates (0 = off).
     pub eval_interval: u64,
+    /// Episodes of each evaluation.
     pub eval_episodes: usize,
+    /// Seed of the evaluation episodes.
     pub eval_seed: u64,
+    /// Refresh the plots every this many seconds.
     pub plot_interval: f64,
 }
 
@@ -102,20 +125,23 @@ impl LearnerConfig {
     }
 }
 
+/// `[curriculum]`: the stages of the crowd size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct CurriculumConfig {
+    /// The stages, in order.
     pub stages: Vec<CurriculumStage>,
+    /// Share of episodes past the first stage that replay an earlier stage's crowd.
     pub review: f64,
 }
 
 /// One stage of the curriculum: a crowd size, and the greedy success rate that ends it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct CurriculumStage {
+    /// Its crowd size.
     pub pedestrians: usize,
+    /// Greedy success rate that ends it (above 1: never).
     pub success: f64,
 }
 
@@ -141,13 +167,17 @@ impl CurriculumConfig {
     }
 }
 
+/// `[services]`: the iceoryx2 services and the link between hosts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct ServicesConfig {
+    /// Subscriber buffer of the transitions service, in batches.
     pub transitions_buffer: usize,
+    /// Largest number of actor processes the services accept.
     pub max_actors: usize,
+    /// A blocked send runs the dead-node cleanup after this long (s).
     pub send_timeout: f64,
+    /// A remote peer silent this long is reported gone (s).
     pub link_silence: f64,
 }
 

@@ -4,12 +4,15 @@ use serde::{Deserialize, Serialize};
 
 use super::checker::Checker;
 
+/// `[episode]`: the control step and when an episode ends.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct EpisodeConfig {
+    /// Control step (s).
     pub step_time: f64,
+    /// Simulated time after which an episode times out (s).
     pub max_time: f64,
+    /// The waypoint counts as reached within this distance of the robot's centre (m).
     pub goal_tolerance: f64,
 }
 
@@ -45,47 +48,67 @@ pub enum ScenarioKind {
     Custom,
 }
 
+/// `[scenario]`: the world the robot crosses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct ScenarioConfig {
+    /// Which world.
     pub name: ScenarioKind,
+    /// People in it (the curriculum's stage overrides this).
     pub pedestrians: usize,
+    /// Whether people see the robot and steer around it.
     pub robot_visible: bool,
+    /// Extra wall segments [x0, y0, x1, y1] (m).
     pub segments: Vec<[f64; 4]>,
+    /// Extra closed polygons [[x, y], ...] (m).
     pub polygons: Vec<Vec<[f64; 2]>>,
+    /// `[scenario.hallway]`.
     pub hallway: HallwayConfig,
+    /// `[scenario.circle_crossing]`.
     pub circle_crossing: CircleCrossingConfig,
+    /// `[scenario.square_crossing]`.
     pub square_crossing: SquareCrossingConfig,
+    /// `[scenario.arena]`.
     pub arena: ArenaConfig,
+    /// `[scenario.custom]`.
     pub custom: CustomConfig,
 }
 
+/// `[scenario.hallway]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct HallwayConfig {
+    /// Length (m).
     pub length: f64,
+    /// Width (m).
     pub width: f64,
+    /// The robot starts this far from the left end (m).
     pub start_margin: f64,
+    /// The waypoint is at least this far along from the start (m).
     pub goal_distance_min: f64,
+    /// ... and at most this far (m).
     pub goal_distance_max: f64,
+    /// Start and waypoint are uniform within ± this of the centre line (m).
     pub lateral_offset_max: f64,
+    /// Square pillars [x, y, half_side] (m).
     pub pillars: Vec<[f64; 3]>,
 }
 
+/// `[scenario.circle_crossing]`: CrowdNav's circle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct CircleCrossingConfig {
+    /// Radius of the people's circle and the robot's crossing (m).
     pub radius: f64,
+    /// Uniform jitter of each person's start and goal (m).
     pub jitter: f64,
 }
 
+/// `[scenario.square_crossing]`: CrowdNav's square.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct SquareCrossingConfig {
+    /// Side of the square (m).
     pub width: f64,
 }
 
@@ -106,13 +129,17 @@ pub struct ArenaConfig {
     pub spawn_clearance: f64,
 }
 
+/// `[scenario.custom]`: a world from geometry and routes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct CustomConfig {
+    /// The robot's start (m).
     pub robot_start: [f64; 2],
+    /// The robot's waypoint (m).
     pub robot_goal: [f64; 2],
+    /// Uniform jitter of start and waypoint (m).
     pub jitter: f64,
+    /// Points people walk between (m).
     pub waypoints: Vec<[f64; 2]>,
 }
 

@@ -145,8 +145,8 @@ fn overrides_are_laid_over_the_file() {
 
 #[test]
 fn a_bare_word_override_is_a_string_and_a_bad_value_names_its_layer() {
-    let config = Config::load(None, &["exploration.schedule=linear".into()]).unwrap();
-    assert_eq!(config.exploration.schedule, EpsilonSchedule::Linear);
+    let config = Config::load(None, &["ablation.epsilon_schedule=linear".into()]).unwrap();
+    assert_eq!(config.ablation.epsilon_schedule, EpsilonSchedule::Linear);
     let config = Config::load(None, &["run.algorithm=td3".into()]).unwrap();
     assert_eq!(config.run.algorithm, Algorithm::Td3);
     // Lists and quoted strings are still TOML.
@@ -259,4 +259,67 @@ fn the_differences_from_the_defaults_name_each_changed_leaf_and_nothing_else() {
             "scenario.pedestrians = 7".to_string()
         ]
     );
+}
+
+#[test]
+fn a_retired_key_is_refused_with_its_new_name() {
+    for (set, new) in [
+        ("dqn.double=false", "ablation.double_dqn"),
+        ("exploration.schedule=linear", "ablation.epsilon_schedule"),
+        ("ddpg.batch_size=32", "actor_critic.batch_size"),
+    ] {
+        let err = Config::load(None, &[set.into()]).unwrap_err().to_string();
+        let old = set.split('=').next().unwrap();
+        assert!(err.contains(old) && err.contains(new), "{set}: {err}");
+    }
+    let err = Config::load(None, &["ddpg.noise=ou".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("ddpg.noise") && err.contains("removed"),
+        "{err}"
+    );
+    // A TD3 file that sets the discount in [ddpg], as TD3 read it before [td3] had its own.
+    let err = Config::from_toml(
+        "[run]\nalgorithm = \"td3\"\n[ddpg]\ngamma = 0.9\n",
+        "old.toml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("old.toml") && err.contains("td3.gamma"),
+        "{err}"
+    );
+    // DDPG's own, and a whole file as a run writes it, are fine.
+    Config::from_toml("[run]\nalgorithm = \"ddpg\"\n[ddpg]\ngamma = 0.9\n", "t").unwrap();
+    let mut td3 = Config::default();
+    td3.run.algorithm = Algorithm::Td3;
+    assert_eq!(Config::from_toml(&td3.to_toml(), "run").unwrap(), td3);
+}
+
+#[test]
+fn a_configuration_an_earlier_build_wrote_is_carried_over_to_todays_keys() {
+    // The layout of a policy file embedded before [ablation] and [actor_critic]: a TD3 run
+    // with its discount in [ddpg], DQN's double switch, and noise keys whose branch is gone.
+    let old = "[run]\nalgorithm = \"td3\"\n\
+               [dqn]\ndouble = false\n\
+               [ddpg]\ngamma = 0.95\ntau = 0.01\nbatch_size = 32\nnoise = \"gaussian\"\n\
+               noise_sigma = 0.2\nnoise_sigma_min = 0.2\nou_theta = 0.15\nreturn_cap = false\n";
+    let config = Config::from_saved_toml(old, "policy").unwrap();
+    assert_eq!(config.td3.gamma, 0.95);
+    assert_eq!(config.td3.tau, 0.01);
+    assert_eq!(config.actor_critic.batch_size, 32);
+    assert_eq!(config.actor_critic.noise_sigma, 0.2);
+    assert!(!config.ablation.double_dqn && !config.ablation.return_cap);
+    // A saved value that selected a removed branch cannot be reproduced: refused.
+    for removed in ["noise = \"ou\"", "noise_sigma_min = 0.05"] {
+        let text = format!("[ddpg]\nnoise_sigma = 0.1\n{removed}\n");
+        let err = Config::from_saved_toml(&text, "policy")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("policy") && err.contains("no longer has"),
+            "{err}"
+        );
+    }
 }

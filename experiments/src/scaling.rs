@@ -11,9 +11,9 @@ use anyhow::{Context, Result, bail};
 use throng_shared::Stop;
 use throng_shared::run::{ActorReport, LearnerReport, ReplayReport, Role, RunDir};
 
-use crate::keys;
-use crate::link::Security;
-use crate::supervisor::{self, Host, Launch};
+use throng_bridge::keys;
+use throng_bridge::link::Security;
+use throng_supervisor::supervisor::{self, Host, Launch};
 
 /// CSV header of [`Row`]s, plus the machine's core count.
 const HEADER: &str = "actors,env_steps_per_s,ingested_per_s,updates_per_s,cores";

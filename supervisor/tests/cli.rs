@@ -56,24 +56,6 @@ fn a_bad_config_key_is_named_with_its_file() {
 }
 
 #[test]
-fn a_malformed_scaling_csv_is_refused_with_its_line() {
-    let dir = std::env::temp_dir().join(format!("throng-csv-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let csv = dir.join("scaling.csv");
-    std::fs::write(
-        &csv,
-        "actors,env_steps_per_s,ingested_per_s,updates_per_s,cores\n1,100,100,fast,2\n",
-    )
-    .unwrap();
-    let png = dir.join("scaling.png");
-    let (ok, stderr) = supervisor(&["scaling-plot", csv.to_str().unwrap(), png.to_str().unwrap()]);
-    assert!(!ok);
-    assert!(stderr.contains("scaling.csv:2: column 4"), "{stderr}");
-    assert!(!png.exists());
-    std::fs::remove_dir_all(dir).unwrap();
-}
-
-#[test]
 fn a_link_is_refused_without_keys_or_an_explicit_insecure() {
     let run = ["run", "--remote-actors", "1", "--run-id", "cli-link"];
     let (ok, stderr) = supervisor(&[&run[..], &["--listen", "tcp/127.0.0.1:1"]].concat());

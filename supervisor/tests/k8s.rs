@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use serde_yaml::Value;
-use throng_deploy::cli::{Cli, Command};
+use throng_supervisor::cli::{Cli, Command};
 
 fn k8s() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("k8s")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/k8s")
 }
 
 /// Every document of every manifest, by `kind/name`.

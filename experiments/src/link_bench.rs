@@ -1,4 +1,4 @@
-//! `supervisor bench-link`: what the bridge between hosts carries, against local shared memory,
+//! `experiments bench-link`: what the bridge between hosts carries, against local shared memory,
 //! measured in one run on this machine. Two bridge processes (`supervisor link`, one per
 //! iceoryx2 domain, as two hosts would run them) are joined over 127.0.0.1; then, alternating:
 //!
@@ -24,7 +24,8 @@ use throng_shared::config::Config;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::wire::{TRANSITIONS_PER_BATCH, TransitionBatch, WeightsHeader};
 
-use crate::keys;
+use throng_bridge::keys;
+use throng_supervisor::supervisor::bin_dir_or_own;
 
 /// The remote side's domain.
 const DOMAIN: &str = "bench";
@@ -190,7 +191,7 @@ impl Drop for Links {
 }
 
 fn spawn_link(run_id: &str, side: &[&str], security: &[String]) -> Result<Child> {
-    let exe = std::env::current_exe().context("locating the supervisor binary")?;
+    let exe = bin_dir_or_own(None)?.join("supervisor");
     Command::new(exe)
         .args([
             "link",

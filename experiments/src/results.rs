@@ -17,10 +17,11 @@ use throng_shared::Stop;
 use throng_shared::config::{Algorithm, Config};
 use throng_shared::run::{EvalSummary, Record, Role, RunDir, read_metrics};
 
-use crate::supervisor::{self, Host, Launch};
+use throng_supervisor::supervisor::{self, Host, Launch};
 
 /// Where the generated part of RESULTS.md starts and ends.
-const BEGIN: &str = "<!-- results:begin (written by `supervisor results`; edits here are lost) -->";
+const BEGIN: &str =
+    "<!-- results:begin (written by `experiments results`; edits here are lost) -->";
 const END: &str = "<!-- results:end -->";
 
 /// One evaluation setting of the table.
@@ -402,7 +403,7 @@ fn spread(rows: &[Row], s: usize, field: fn(&EvalSummary) -> f64) -> String {
 /// The generated part of RESULTS.md.
 fn render(plan: &Plan, groups: &[(&Recipe, Vec<Row>)], baselines: &[Row]) -> String {
     let mut md = format!(
-        "`supervisor results --recipes {} --seeds {} --duration {} \
+        "`experiments results --recipes {} --seeds {} --duration {} \
          --episodes {} --eval-seed {}` ({} actors per run; {} cores; configurations: {}). Rates \
          in %, with 95 % confidence intervals (Wilson); time to goal in s over successes \
          (bootstrap interval); discomfort: share of steps with a person within {} m (edge to \
@@ -533,7 +534,7 @@ mod tests {
 
     #[test]
     fn each_recipe_trains_on_its_own_configuration() {
-        let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/configs");
         let defaults = Config::load(None, &[]).unwrap();
         let td3 = Recipe::load("td3", &folder, &[]).unwrap();
         let td3_file = folder.join("td3.toml");

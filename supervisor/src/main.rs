@@ -5,14 +5,13 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use throng_deploy::cli::{Cli, Command};
-use throng_deploy::keys::{self, HostFile};
-use throng_deploy::link::{self, Endpoint, Security};
-use throng_deploy::supervisor::{Host, LinkEnd};
-use throng_deploy::{link_bench, results, scaling, supervisor};
+use throng_bridge::keys::{self, HostFile};
+use throng_bridge::link::{self, Endpoint, Security};
 use throng_shared::Stop;
 use throng_shared::run::RunDir;
 use throng_shared::services::RunNamespace;
+use throng_supervisor::cli::{Cli, Command};
+use throng_supervisor::supervisor::{self, Host, LinkEnd};
 
 /// The process's stop, for the commands that run until SIGINT/SIGTERM: the first signal asks
 /// for an orderly stop, a second forces one.
@@ -21,7 +20,7 @@ fn process_stop() -> Result<Stop> {
 }
 
 fn main() {
-    let refusals = throng_deploy::link::refused_handshakes_layer();
+    let refusals = link::refused_handshakes_layer();
     throng_shared::logging::init_with("supervisor", vec![refusals]);
     match run(Cli::parse()) {
         Ok(code) => std::process::exit(code),
@@ -92,7 +91,7 @@ fn run(cli: Cli) -> Result<i32> {
                     listen,
                 },
                 duration: duration.map(Duration::from_secs_f64),
-                bin_dir: resolve_bin_dir(bin_dir)?,
+                bin_dir: supervisor::bin_dir_or_own(bin_dir)?,
             };
             let outcome = supervisor::run(&launch, &process_stop()?)?;
             Ok(if outcome.clean { 0 } else { 1 })
@@ -150,7 +149,7 @@ fn run(cli: Cli) -> Result<i32> {
                     domain,
                 },
                 duration: duration.map(Duration::from_secs_f64),
-                bin_dir: resolve_bin_dir(bin_dir)?,
+                bin_dir: supervisor::bin_dir_or_own(bin_dir)?,
             };
             let outcome = supervisor::run(&launch, &process_stop()?)?;
             Ok(if outcome.clean { 0 } else { 1 })
@@ -213,125 +212,5 @@ fn run(cli: Cli) -> Result<i32> {
             );
             Ok(0)
         }
-        Command::Scaling {
-            actors,
-            duration,
-            config,
-            out,
-            bin_dir,
-            remote_actors,
-            listen,
-            insecure,
-            connect,
-            remote_command,
-        } => {
-            let config = config.load()?;
-            if actors.is_empty() || actors.contains(&0) {
-                anyhow::bail!("--actors must list positive counts, e.g. 1,2,4,8");
-            }
-            if duration <= 0.0 {
-                anyhow::bail!("--duration must be positive");
-            }
-            let prefix = format!("scaling-{}", supervisor::default_run_id(&config));
-            let out = out.unwrap_or_else(|| config.run.runs_dir.join(&prefix));
-            let remote = (remote_actors > 0).then(|| scaling::RemoteActors {
-                connect: connect.unwrap_or_else(|| listen.clone()),
-                command: remote_command
-                    .map(|c| c.split_whitespace().map(str::to_string).collect())
-                    .unwrap_or_default(),
-                secure: !insecure,
-            });
-            let base = supervisor::Launch {
-                run_id: prefix.clone(),
-                config,
-                actors: 1,
-                host: Host::Main {
-                    remote_actors,
-                    // With keys, each run's are made when it starts (they are bound to its id).
-                    listen: (remote_actors > 0).then_some(LinkEnd {
-                        endpoint: listen,
-                        security: Security::Insecure,
-                    }),
-                },
-                duration: None,
-                bin_dir: resolve_bin_dir(bin_dir)?,
-            };
-            scaling::experiment(
-                &base,
-                &actors,
-                Duration::from_secs_f64(duration),
-                &prefix,
-                &out,
-                remote.as_ref(),
-                &process_stop()?,
-            )?;
-            println!("wrote {0}/scaling.csv and {0}/scaling.png", out.display());
-            Ok(0)
-        }
-        Command::Results {
-            recipes,
-            seeds,
-            duration,
-            actors,
-            episodes,
-            eval_seed,
-            recipe_dir,
-            overrides,
-            out,
-            figures,
-            bin_dir,
-        } => {
-            if seeds.is_empty() || duration <= 0.0 || episodes == 0 {
-                anyhow::bail!("--seeds must list seeds, --duration and --episodes be positive");
-            }
-            let recipes = recipes
-                .iter()
-                .map(|name| results::Recipe::load(name, &recipe_dir, &overrides))
-                .collect::<Result<Vec<_>>>()?;
-            let plan = results::Plan {
-                actors,
-                bin_dir: resolve_bin_dir(bin_dir)?,
-                recipes,
-                seeds,
-                duration: Duration::from_secs_f64(duration),
-                episodes,
-                eval_seed,
-                results_file: out,
-                figures_dir: figures,
-            };
-            results::run(&plan, &process_stop()?)?;
-            Ok(0)
-        }
-        Command::BenchLink {
-            seconds,
-            rounds,
-            values,
-            json,
-            insecure,
-        } => {
-            let config = throng_shared::config::Config::load(None, &[])?;
-            let figures = link_bench::run(&config, seconds, rounds, values, !insecure)?;
-            if json {
-                println!("{}", serde_json::to_string(&figures)?);
-            }
-            Ok(0)
-        }
-        Command::ScalingPlot { csv, png } => {
-            scaling::plot(&csv, &png)?;
-            println!("wrote {}", png.display());
-            Ok(0)
-        }
-    }
-}
-
-/// `--bin-dir`, or the directory of this binary.
-fn resolve_bin_dir(bin_dir: Option<PathBuf>) -> Result<PathBuf> {
-    match bin_dir {
-        Some(dir) => Ok(dir),
-        None => std::env::current_exe()
-            .context("locating the supervisor binary")?
-            .parent()
-            .map(PathBuf::from)
-            .context("the supervisor binary has no directory"),
     }
 }

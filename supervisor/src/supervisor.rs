@@ -28,9 +28,9 @@ use throng_shared::run::{
 };
 use throng_shared::services::{self, Ipc, RunNamespace};
 
-use crate::link::{Endpoint, Security};
 use crate::process::{Check, Process};
 use crate::status::Status;
+use throng_bridge::link::{Endpoint, Security};
 
 /// One end of the link between hosts: its Zenoh endpoint and who may join it.
 #[derive(Debug, Clone)]
@@ -738,6 +738,19 @@ fn print_summary(
     );
     println!("  files: {}", run_dir.root().display());
     println!("    config.toml, metrics.jsonl, checkpoints/, replay/, reports/, logs/, plots/");
+}
+
+/// `bin_dir`, or the directory of the running binary: where the actor, learner, replay-server
+/// and supervisor binaries are.
+pub fn bin_dir_or_own(bin_dir: Option<PathBuf>) -> Result<PathBuf> {
+    match bin_dir {
+        Some(dir) => Ok(dir),
+        None => std::env::current_exe()
+            .context("locating the running binary")?
+            .parent()
+            .map(PathBuf::from)
+            .context("the running binary has no directory"),
+    }
 }
 
 #[cfg(test)]
