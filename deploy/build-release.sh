@@ -1,5 +1,5 @@
 # Sourced by launch.sh, scaling.sh and results.sh: go to the repository root and build the release
-# binaries (only what changed; the first build, burn and Zenoh most of it, takes 20 to 40 minutes
+# binaries (only what changed; the first build, burn and Zenoh most of it, takes 15 to 40 minutes
 # on 2 cores).
 # `tool` names the calling script in messages.
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -10,7 +10,7 @@ if ! command -v cargo >/dev/null 2>&1; then
   exit 1
 fi
 if [ ! -x "$root/target/release/supervisor" ]; then
-  echo "$tool: building the release binaries first: actor, learner, replay-server, supervisor (20 to 40 minutes on 2 cores the first time, burn and Zenoh most of it; later starts rebuild only what changed)" >&2
+  echo "$tool: building the release binaries first: actor, learner, replay-server, supervisor, experiments (15 to 40 minutes on 2 cores the first time, burn and Zenoh most of it; later starts rebuild only what changed)" >&2
 fi
 # cargo's own progress (crates compiled, the one compiling) shows on a terminal.
 if ! cargo build --release --workspace --bins; then
