@@ -19,6 +19,7 @@
 #![deny(missing_docs)]
 
 pub mod card;
+pub mod cli;
 pub mod evaluation;
 pub mod policy;
 pub mod process;

@@ -74,6 +74,14 @@ impl Perception {
     }
 }
 
+/// The Social Force robot's relaxation time toward the waypoint at full speed (s), Helbing and
+/// Molnár's τ.
+const RELAXATION_TIME: f64 = 0.5;
+/// A of its repulsion A·exp((r − d)/B) from walls (m/s²).
+const WALL_STRENGTH: f64 = 5.0;
+/// B of its repulsion from walls (m).
+const WALL_RANGE: f64 = 0.3;
+
 /// The Social Force robot.
 #[derive(Debug, Clone)]
 pub struct SocialForceRobot {
@@ -111,7 +119,7 @@ impl SocialForceRobot {
         } else {
             Vec2::zeros()
         };
-        let mut force = (desired - velocity) / p.tau;
+        let mut force = (desired - velocity) / RELAXATION_TIME;
 
         for person in self.perception.observe(env) {
             let contact = robot.radius() + person.radius;
@@ -122,15 +130,14 @@ impl SocialForceRobot {
             }
         }
         let map = env.scenario().map();
-        let reach = robot.radius() + 6.0 * p.wall_range;
+        let reach = robot.radius() + 6.0 * WALL_RANGE;
         map.near(position, reach, &mut self.near);
         for &i in &self.near {
             let q = map.segments()[i as usize].closest_point(position);
             let d = position - q;
             let dist = d.norm();
             if dist > 1e-9 && dist < reach {
-                force +=
-                    d * (p.wall_strength * ((robot.radius() - dist) / p.wall_range).exp() / dist);
+                force += d * (WALL_STRENGTH * ((robot.radius() - dist) / WALL_RANGE).exp() / dist);
             }
         }
 

@@ -12,6 +12,7 @@ use serde::Serialize;
 use crate::algo;
 use crate::batch::{DeviceBatch, HostBatch};
 use crate::cpu::training_device;
+use crate::train::sampling::PREFETCH;
 use throng_networks::network::{NetworkSpec, device};
 use throng_networks::weights::parameter_count;
 use throng_shared::config::{Algorithm, Config};
@@ -151,7 +152,7 @@ fn sorted_update_times(
 }
 
 /// The update times on fresh batches: a second thread fills and converts them as the
-/// sampler does (`learner.prefetch` ahead), cycling through `FRESH_SOURCES` synthetic ones.
+/// sampler does ([`PREFETCH`] ahead), cycling through `FRESH_SOURCES` synthetic ones.
 fn fresh_update_times(
     config: &Config,
     agent: &mut dyn algo::Algorithm,
@@ -160,7 +161,7 @@ fn fresh_update_times(
     let sources: Vec<_> = (0..FRESH_SOURCES)
         .map(|i| synthetic_batch(config, config.batch_size(), 3 + i))
         .collect();
-    let (tx, rx) = channel::bounded(config.learner.prefetch.max(1));
+    let (tx, rx) = channel::bounded(PREFETCH);
     std::thread::scope(|scope| {
         scope.spawn(move || {
             let mut host = HostBatch::new(config);

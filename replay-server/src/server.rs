@@ -43,6 +43,8 @@ const BATCHES_PER_TURN: usize = 64;
 pub const IDLE: Backoff = Backoff::new(Duration::from_micros(100), Duration::from_millis(1));
 /// Priority updates between two runs of the sum tree's drift guard.
 const DRIFT_CHECK_EVERY: u64 = 1 << 20;
+/// Sampled transitions over which β rises from `replay.beta_start` to `replay.beta_end`.
+const BETA_ANNEALING_SAMPLES: u64 = 50_000_000;
 
 /// What the server knows of one actor's stream of batches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -279,7 +281,7 @@ impl ReplayServer {
     /// β after `sampled` transitions: annealed linearly from beta_start to beta_end.
     fn beta(&self) -> f64 {
         let r = &self.config.replay;
-        let frac = (self.table.counters().sampled as f64 / r.beta_samples.max(1) as f64).min(1.0);
+        let frac = (self.table.counters().sampled as f64 / BETA_ANNEALING_SAMPLES as f64).min(1.0);
         r.beta_start + (r.beta_end - r.beta_start) * frac
     }
 

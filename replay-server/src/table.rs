@@ -257,7 +257,6 @@ pub struct Table {
     kind: TableKind,
     capacity: usize,
     alpha: f64,
-    epsilon: f64,
     beams: usize,
     slots: BlockVec<Slot>,
     /// The next slot to write (the oldest one once full).
@@ -274,6 +273,9 @@ pub struct Table {
     leaf_updates: Vec<(usize, f64)>,
 }
 
+/// Added to every |δ| so that no transition's priority is 0 (and none is never sampled).
+const PRIORITY_EPSILON: f64 = 1e-6;
+
 impl Table {
     /// An empty table of `config` (`[replay]`, `ablation.replay_table`) for scans of `beams`
     /// beams, sampling from `seed`.
@@ -283,7 +285,6 @@ impl Table {
             kind,
             capacity: config.capacity,
             alpha: config.alpha,
-            epsilon: config.priority_epsilon,
             beams,
             slots: BlockVec::new(1, SLOTS_PER_BLOCK),
             cursor: 0,
@@ -348,7 +349,7 @@ impl Table {
             *entry = self.scans.acquire(id, &ranges[..self.beams]);
         }
         let raw = if t.priority >= 0.0 {
-            f64::from(t.priority) + self.epsilon
+            f64::from(t.priority) + PRIORITY_EPSILON
         } else {
             self.max_priority
         };
@@ -473,7 +474,7 @@ impl Table {
                 continue;
             }
             // Bounded: one runaway |δ| must not become every new transition's priority.
-            let raw = f64::from(u.priority.abs().min(MAX_PRIORITY)) + self.epsilon;
+            let raw = f64::from(u.priority.abs().min(MAX_PRIORITY)) + PRIORITY_EPSILON;
             self.max_priority = self.max_priority.max(raw);
             let p = raw.powf(self.alpha);
             self.slots.get_mut(slot).priority = p;

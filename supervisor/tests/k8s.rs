@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use serde_yaml::Value;
-use throng_supervisor::cli::{Cli, Command};
+use throng_supervisor::cli::{ActorsArgs, Cli, Command, KeysArgs, RunArgs};
 
 fn k8s() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/k8s")
@@ -107,27 +107,27 @@ fn the_manifests_command_lines_parse_and_agree() {
     let learner = &docs["StatefulSet/throng-learner"];
     let actors = &docs["StatefulSet/throng-actors"];
     let service = &docs["Service/throng-learner"];
-    let Command::Keys {
+    let Command::Keys(KeysArgs {
         run_id: keys_run,
         actor_hosts,
         actors_per_host,
         learner_actors,
         learner_names,
         ..
-    } = keys_command()
+    }) = keys_command()
     else {
         panic!("keys.sh does not run `supervisor keys`");
     };
 
     // The learner's host: its run, its port, its keys.
     let (args, mounts) = container(learner, 0);
-    let Command::Run {
+    let Command::Run(RunArgs {
         actors: local,
         run_id,
         listen,
         link,
         ..
-    } = parse(&args)
+    }) = parse(&args)
     else {
         panic!("the learner's host does not run `supervisor run`");
     };
@@ -161,7 +161,7 @@ fn the_manifests_command_lines_parse_and_agree() {
     );
     for index in 0..u64::from(actor_hosts) {
         let (args, mounts) = container(actors, index);
-        let Command::Actors { connect, link, .. } = parse(&args) else {
+        let Command::Actors(ActorsArgs { connect, link, .. }) = parse(&args) else {
             panic!("actor pod {index} does not run `supervisor actors`");
         };
         let name = str_at(&service["metadata"], "name");

@@ -43,6 +43,10 @@ use throng_shared::wire::{
     TransitionBatch, WeightsHeader,
 };
 
+/// Transitions an actor holds while no replay server listens; when they are full it waits for
+/// one (RELIABILITY.md: a killed replay server loses at most its inbox).
+const RETRY_BUFFER: usize = 4096;
+
 /// The weights service's subscriber.
 type WeightsSubscriber = Subscriber<Ipc, [f32], WeightsHeader>;
 
@@ -513,13 +517,8 @@ impl Actor {
             .sent_counter_file(self.identity.actor_id, std::process::id());
         let sent_counter = CounterFile::create(&counter_path)
             .with_context(|| format!("creating {}", counter_path.display()))?;
-        let sender = TransitionSender::new(
-            publisher,
-            transitions,
-            staging,
-            self.config.actor.retry_buffer,
-            sent_counter,
-        );
+        let sender =
+            TransitionSender::new(publisher, transitions, staging, RETRY_BUFFER, sent_counter);
         Ok((sender, weights, episodes))
     }
 

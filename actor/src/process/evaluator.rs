@@ -1,7 +1,7 @@
 //! The greedy evaluator that runs beside training (`actor evaluate`): whenever the learner's
 //! published weights pass another `learner.eval_interval` updates, it runs the greedy policy
-//! (ε = 0, no noise) on a fixed set of seeded episodes (`learner.eval_seed`, apart from every
-//! training seed) and publishes the rates on `evaluations`, where the learner logs them apart
+//! (ε = 0, no noise) on a fixed set of seeded episodes ([`EVALUATION_SEED`], apart from every
+//! training and test seed) and publishes the rates on `evaluations`, where the learner logs them apart
 //! from the exploring actors' rates and advances the curriculum on them.
 //!
 //! For a Q-network it also measures the thesis's Fig. 4.4 diagnostic: the mean gap between
@@ -21,6 +21,10 @@ use throng_shared::run::Role;
 use throng_shared::services::{self, RunNamespace};
 use throng_shared::stop::Stop;
 use throng_shared::wire::{EvaluationResult, Outcome, WeightsHeader};
+
+/// The seed of the evaluation episodes: apart from every training seed (a run's) and test seed
+/// (`actor eval`'s 1000 and 2000).
+pub const EVALUATION_SEED: u64 = 9000;
 
 /// Runs one greedy episode, returning its result and, for a Q-network, the summed
 /// |Q(s_t, a_t) − G_t| and the number of steps it was summed over.
@@ -72,7 +76,7 @@ pub fn evaluate_weights(
         let (result, q_gap) = greedy_episode(
             &mut env,
             policy,
-            episode_seed(config.learner.eval_seed, i),
+            episode_seed(EVALUATION_SEED, i),
             config.gamma(),
         );
         results.push(result);
@@ -81,7 +85,7 @@ pub fn evaluate_weights(
             gap_steps += u64::from(n);
         }
     }
-    let summary = summarize(&results, "greedy", config, config.learner.eval_seed);
+    let summary = summarize(&results, "greedy", config, EVALUATION_SEED);
     EvaluationResult {
         updates: header.learner_step,
         weights_version: header.version,

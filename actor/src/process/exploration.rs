@@ -7,8 +7,12 @@ use throng_shared::config::{AblationConfig, EpsilonSchedule, ExplorationConfig};
 use throng_shared::seed::Rng;
 use throng_shared::wire::ACTION_DIM;
 
+/// The Ape-X ladder's base ε and exponent spread (Horgan et al. 2018).
+const LADDER_BASE: f64 = 0.4;
+const LADDER_SPREAD: f64 = 7.0;
+
 /// ε of environment `slot` of the run's `slots` (actors × envs) after `env_steps` steps of
-/// its actor. The Ape-X ladder ε_j = base^(1 + α·j/(N − 1)) runs over all N environments
+/// its actor. The Ape-X ladder ε_j = 0.4^(1 + 7·j/(N − 1)) runs over all N environments
 /// (j = actor · envs + env): Ape-X spread it over hundreds of actors, and a ladder over two
 /// actors would leave half the data nearly greedy. During the first
 /// `exploration.warmup_steps` env steps of the actor, ε falls linearly from 1 to ε_j: the
@@ -27,7 +31,7 @@ pub fn epsilon(
             } else {
                 0.0
             };
-            let ladder = x.base.powf(1.0 + x.alpha * spread);
+            let ladder = LADDER_BASE.powf(1.0 + LADDER_SPREAD * spread);
             // Warm-up: from 1 (every command tried everywhere) down to the ladder.
             let warm = if x.warmup_steps > 0 {
                 (1.0 - env_steps as f64 / x.warmup_steps as f64).max(0.0)

@@ -6,10 +6,11 @@
 //! elliptical potential V(b) = V0 exp(−b/σ), where 2b = √((|r| + |r − s e_β|)² − s²) with
 //! r = r_α − r_β and s = |v_β| Δt the other's step, and by walls through U(d) = U0 exp(−d/R).
 //! Forces from bodies outside the field of view (200°) are weighted by 0.5. Speeds are capped at
-//! 1.3 × the desired speed. The defaults are those of PySocialForce and svenkreiss/socialforce.
+//! 1.3 × the desired speed. The constants ([`helbing_molnar`]) are those of PySocialForce and
+//! svenkreiss/socialforce.
 //!
 //! Where this differs from the paper:
-//! 1. Interactions beyond `interaction_range` (3 m) are skipped; the force there is < 1e-3 m/s².
+//! 1. Interactions beyond `INTERACTION_RANGE` (3 m) are skipped; the force there is < 1e-3 m/s².
 //! 2. The potential is taken over edge-to-edge distances: b is reduced by the sum of the two
 //!    bodies' radii (so b is the gap between the discs when the other stands still). The 1995
 //!    model treats people as points; with σ 0.3 m its push at a centre distance of 0.6 m (two
@@ -24,6 +25,40 @@
 use crate::sim::geometry::{StaticMap, Vec2};
 use crate::sim::orca::{Neighbour, Orca};
 use throng_shared::config::{CrowdConfig, CrowdModel, PedestrianConfig};
+
+/// The social force's constants: Helbing and Molnár's (1995), as PySocialForce and
+/// svenkreiss/socialforce set them, and the desired speeds of Helbing's measurements.
+pub mod helbing_molnar {
+    /// Relaxation time toward the desired velocity (s).
+    pub const TAU: f64 = 0.5;
+    /// Strength V0 of the pedestrian repulsion V0·exp(−b/σ) (m²/s²).
+    pub const V0: f64 = 2.1;
+    /// Range σ of the pedestrian repulsion (m).
+    pub const SIGMA: f64 = 0.3;
+    /// The other's step Δt taken into the repulsion's ellipse (s).
+    pub const STEP_TIME: f64 = 0.4;
+    /// Strength U0 of the wall repulsion U0·exp(−d/R) (m²/s²).
+    pub const U0: f64 = 10.0;
+    /// Range R of the wall repulsion (m).
+    pub const WALL_RANGE: f64 = 0.2;
+    /// Field of view (degrees); forces from behind it are weighted by `OUT_OF_VIEW`.
+    pub const FOV_DEG: f64 = 200.0;
+    /// Weight of forces from outside the field of view.
+    pub const OUT_OF_VIEW: f64 = 0.5;
+    /// Speed cap as a multiple of the desired speed.
+    pub const MAX_SPEED_FACTOR: f64 = 1.3;
+    /// Interactions beyond this centre distance are skipped (m): the force there is under
+    /// 1e-3 m/s².
+    pub const INTERACTION_RANGE: f64 = 3.0;
+    /// The desired speed's normal distribution (m/s), clipped to [`SPEED_MIN`, `SPEED_MAX`].
+    pub const SPEED_MEAN: f64 = 1.34;
+    /// Its standard deviation (m/s).
+    pub const SPEED_STD: f64 = 0.26;
+    /// Lower clip of the desired speed (m/s).
+    pub const SPEED_MIN: f64 = 0.5;
+    /// Upper clip of the desired speed (m/s).
+    pub const SPEED_MAX: f64 = 1.8;
+}
 
 /// Another body the pedestrians react to (the robot, when visible).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,7 +92,7 @@ pub struct Crowd {
     bodies: Vec<Neighbour>,
 }
 
-/// The model's constants, pre-computed from the configuration.
+/// The model's constants, pre-computed.
 #[derive(Debug, Clone, Copy)]
 struct ForceParams {
     radius: f64,
@@ -74,6 +109,27 @@ struct ForceParams {
     range: f64,
 }
 
+impl ForceParams {
+    /// Helbing and Molnár's constants for people of `radius`.
+    fn new(radius: f64) -> Self {
+        use helbing_molnar::*;
+        Self {
+            radius,
+            tau: TAU,
+            v0_over_sigma: V0 / SIGMA,
+            sigma: SIGMA,
+            step_time: STEP_TIME,
+            u0_over_r: U0 / WALL_RANGE,
+            wall_range: WALL_RANGE,
+            cos_half_fov: (FOV_DEG.to_radians() / 2.0).cos(),
+            out_of_view: OUT_OF_VIEW,
+            max_speed_factor: MAX_SPEED_FACTOR,
+            range2: INTERACTION_RANGE * INTERACTION_RANGE,
+            range: INTERACTION_RANGE,
+        }
+    }
+}
+
 impl Crowd {
     /// An empty crowd moving by `crowd.model`, with the pedestrians of `config`.
     pub fn new(config: &PedestrianConfig, crowd: &CrowdConfig) -> Self {
@@ -87,20 +143,7 @@ impl Crowd {
             model: crowd.model,
             orca: Orca::new(&crowd.orca),
             bodies: Vec::new(),
-            params: ForceParams {
-                radius: config.radius,
-                tau: config.tau,
-                v0_over_sigma: config.v0 / config.sigma,
-                sigma: config.sigma,
-                step_time: config.step_time_ellipse,
-                u0_over_r: config.u0 / config.wall_range,
-                wall_range: config.wall_range,
-                cos_half_fov: (config.fov_deg.to_radians() / 2.0).cos(),
-                out_of_view: config.out_of_view_factor,
-                max_speed_factor: config.max_speed_factor,
-                range2: config.interaction_range * config.interaction_range,
-                range: config.interaction_range,
-            },
+            params: ForceParams::new(config.radius),
         }
     }
 
@@ -341,7 +384,7 @@ mod tests {
         let dt = 0.001;
         let map = StaticMap::new(Vec::new());
         // After one τ the speed is (1 − 1/e) of the desired speed.
-        let steps = (cfg.tau / dt).round() as usize;
+        let steps = (helbing_molnar::TAU / dt).round() as usize;
         for _ in 0..steps {
             crowd.step(dt, None, &map);
         }

@@ -6,13 +6,13 @@
 //! - `circle_crossing`: CrowdNav's test, people on a circle each crossing to the opposite point
 //!   (and back); the robot crosses from (0, −R) to (0, R). No walls unless drawn.
 //! - `arena`: CrowdNav++'s open arena (`crowd_sim_var_num.py`): the robot between two random
-//!   points of a square at least `min_start_goal` apart; people start on a wider circle around
+//!   points of a square at least `arena::MIN_START_GOAL` apart; people start on a wider circle around
 //!   it (shifted by a one-sided noise) and cross to the opposite point, and one who arrives is
 //!   replaced by a new one (`Scenario::replaces_arrivals`). No walls.
 //! - `custom`: the geometry of `scenario.segments` / `scenario.polygons`, the robot's start and
 //!   waypoint from the config, people walking between the configured waypoints.
 
-use crate::sim::crowd::Crowd;
+use crate::sim::crowd::{Crowd, helbing_molnar};
 use crate::sim::geometry::{Segment, StaticMap, Vec2, polygon_segments};
 use throng_shared::config::{Config, CrowdModel, PedestrianConfig, ScenarioConfig, ScenarioKind};
 use throng_shared::seed::Rng;
@@ -45,6 +45,23 @@ pub struct Scenario {
 const PLACEMENT_ATTEMPTS: usize = 500;
 /// Gap kept between pedestrians (and from walls) at spawn.
 const SPAWN_GAP: f64 = 0.1;
+/// Uniform jitter (± m) of each person's start and goal on CrowdNav's circle, as in CrowdNav.
+const CIRCLE_JITTER: f64 = 0.5;
+
+/// CrowdNav++'s open arena (`crowd_sim_var_num.py`, holonomic robot, `arena_size` 6).
+mod arena {
+    /// Half the side of the square the robot's start and waypoint are drawn from (m).
+    pub const HALF_SIZE: f64 = 6.0;
+    /// Least distance between the robot's start and its waypoint (m).
+    pub const MIN_START_GOAL: f64 = 8.0;
+    /// Radius of the circle people start on (m); each walks to the opposite point.
+    pub const CIRCLE_RADIUS: f64 = HALF_SIZE * std::f64::consts::SQRT_2;
+    /// Each start is moved by uniform [0, SPAWN_NOISE) m in x and in y (their noise is
+    /// one-sided).
+    pub const SPAWN_NOISE: f64 = 2.0;
+    /// Least edge-to-edge gap between a new person and every other body and goal (m).
+    pub const SPAWN_CLEARANCE: f64 = 0.25;
+}
 
 impl Scenario {
     /// The scenario of `config.scenario`.
@@ -109,8 +126,7 @@ impl Scenario {
         match self.config.name {
             ScenarioKind::Hallway => {}
             ScenarioKind::CircleCrossing => {
-                let r =
-                    self.config.circle_crossing.radius + self.config.circle_crossing.jitter + 1.0;
+                let r = self.config.circle_crossing.radius + CIRCLE_JITTER + 1.0;
                 include(Vec2::new(-r, -r));
                 include(Vec2::new(r, r));
             }
@@ -122,8 +138,7 @@ impl Scenario {
                 include(Vec2::new(r, r));
             }
             ScenarioKind::Arena => {
-                let a = &self.config.arena;
-                let r = a.circle_radius + a.spawn_noise;
+                let r = arena::CIRCLE_RADIUS + arena::SPAWN_NOISE;
                 include(Vec2::new(-r, -r));
                 include(Vec2::new(r, r));
             }
@@ -176,9 +191,9 @@ impl Scenario {
     }
 
     fn desired_speed(&self, rng: &mut Rng) -> f64 {
-        let p = &self.pedestrian;
         self.fixed_speed.unwrap_or_else(|| {
-            (p.speed_mean + p.speed_std * rng.normal()).clamp(p.speed_min, p.speed_max)
+            use helbing_molnar::*;
+            (SPEED_MEAN + SPEED_STD * rng.normal()).clamp(SPEED_MIN, SPEED_MAX)
         })
     }
 
@@ -199,12 +214,11 @@ impl Scenario {
                 (Vec2::new(0.0, -r), Vec2::new(0.0, r))
             }
             ScenarioKind::Arena => {
-                let a = &self.config.arena;
-                let h = a.half_size;
+                let h = arena::HALF_SIZE;
                 loop {
                     let start = Vec2::new(rng.range(-h, h), rng.range(-h, h));
                     let goal = Vec2::new(rng.range(-h, h), rng.range(-h, h));
-                    if (goal - start).norm() >= a.min_start_goal {
+                    if (goal - start).norm() >= arena::MIN_START_GOAL {
                         break (start, goal);
                     }
                 }
@@ -233,7 +247,7 @@ impl Scenario {
 
     /// A free spot for one more pedestrian, and its first goal, with the robot at `robot` and
     /// its waypoint at `robot_goal`. In the arena, CrowdNav++'s rule: the spot keeps
-    /// `spawn_clearance` (edge to edge) from every body and every goal.
+    /// `arena::SPAWN_CLEARANCE` (edge to edge) from every body and every goal.
     fn place_pedestrian(
         &self,
         rng: &mut Rng,
@@ -244,7 +258,7 @@ impl Scenario {
         let r = self.pedestrian.radius;
         let (keep_from_robot, keep_from_robot_goal, keep_apart, keep_from_goals) =
             if self.config.name == ScenarioKind::Arena {
-                let gap = self.config.arena.spawn_clearance;
+                let gap = arena::SPAWN_CLEARANCE;
                 let from_robot = r + self.robot_radius + gap;
                 (from_robot, from_robot, 2.0 * r + gap, 2.0 * r + gap)
             } else {
@@ -286,10 +300,9 @@ impl Scenario {
                 (p, self.hallway_goal(heading_right, rng))
             }
             ScenarioKind::CircleCrossing => {
-                let c = &self.config.circle_crossing;
                 let angle = rng.range(0.0, std::f64::consts::TAU);
-                let base = Vec2::new(angle.cos(), angle.sin()) * c.radius;
-                let j = c.jitter;
+                let base = Vec2::new(angle.cos(), angle.sin()) * self.config.circle_crossing.radius;
+                let j = CIRCLE_JITTER;
                 let p = base + Vec2::new(rng.range(-j, j), rng.range(-j, j));
                 let goal = -base + Vec2::new(rng.range(-j, j), rng.range(-j, j));
                 (p, goal)
@@ -300,10 +313,9 @@ impl Scenario {
                 (p, self.square_point(-side, rng))
             }
             ScenarioKind::Arena => {
-                let a = &self.config.arena;
                 let angle = rng.range(0.0, std::f64::consts::TAU);
-                let n = a.spawn_noise;
-                let p = Vec2::new(angle.cos(), angle.sin()) * a.circle_radius
+                let n = arena::SPAWN_NOISE;
+                let p = Vec2::new(angle.cos(), angle.sin()) * arena::CIRCLE_RADIUS
                     + Vec2::new(rng.range(0.0, n), rng.range(0.0, n));
                 (p, -p)
             }
@@ -347,7 +359,7 @@ impl Scenario {
                 self.hallway_goal(goal.x < self.config.hallway.length / 2.0, rng)
             }
             ScenarioKind::CircleCrossing => {
-                let j = self.config.circle_crossing.jitter;
+                let j = CIRCLE_JITTER;
                 -goal + Vec2::new(rng.range(-j, j), rng.range(-j, j))
             }
             ScenarioKind::SquareCrossing => self.square_point(-goal.x.signum(), rng),
@@ -437,18 +449,18 @@ mod tests {
 
     /// Whether `p` is a point of the arena's circle moved by [0, noise) in x and in y (to
     /// within the 0.1° grid searched).
-    fn on_the_circle(p: Vec2, a: &throng_shared::config::ArenaConfig) -> bool {
+    fn on_the_circle(p: Vec2) -> bool {
+        let noise = 0.0..arena::SPAWN_NOISE + 0.02;
         (0..3600).any(|k| {
             let t = f64::from(k) * std::f64::consts::TAU / 3600.0;
-            let d = p - Vec2::new(t.cos(), t.sin()) * a.circle_radius;
-            (0.0..a.spawn_noise + 0.02).contains(&d.x) && (0.0..a.spawn_noise + 0.02).contains(&d.y)
+            let d = p - Vec2::new(t.cos(), t.sin()) * arena::CIRCLE_RADIUS;
+            noise.contains(&d.x) && noise.contains(&d.y)
         })
     }
 
     #[test]
     fn the_arena_lays_out_crowdnav_plus_episodes() {
         let config = arena();
-        let a = &config.scenario.arena;
         let scenario = Scenario::new(&config);
         assert!(scenario.map().segments().is_empty());
         let mut crowd = Crowd::new(&config.pedestrians, &config.crowd);
@@ -456,22 +468,25 @@ mod tests {
         for seed in 0..50 {
             let layout = scenario.spawn(&mut Rng::new(seed), 20, &mut crowd);
             for p in [layout.start, layout.goal] {
-                assert!(p.x.abs() <= a.half_size && p.y.abs() <= a.half_size, "{p}");
+                assert!(
+                    p.x.abs() <= arena::HALF_SIZE && p.y.abs() <= arena::HALF_SIZE,
+                    "{p}"
+                );
             }
-            assert!((layout.goal - layout.start).norm() >= a.min_start_goal);
+            assert!((layout.goal - layout.start).norm() >= arena::MIN_START_GOAL);
             assert_eq!(crowd.len(), 20);
             for (i, (p, g)) in crowd.position.iter().zip(&crowd.goal).enumerate() {
                 // On the circle, moved by [0, noise) in x and y; the goal is the opposite point.
                 assert!((p + g).norm() < 1e-12);
                 assert!(
-                    on_the_circle(*p, a),
+                    on_the_circle(*p),
                     "{p} is not on the circle plus a one-sided noise"
                 );
-                let keep = 2.0 * r + a.spawn_clearance;
+                let keep = 2.0 * r + arena::SPAWN_CLEARANCE;
                 for (q, h) in crowd.position[..i].iter().zip(&crowd.goal[..i]) {
                     assert!((p - q).norm() >= keep && (p - h).norm() >= keep);
                 }
-                let keep_robot = r + config.robot.radius + a.spawn_clearance;
+                let keep_robot = r + config.robot.radius + arena::SPAWN_CLEARANCE;
                 assert!((p - layout.start).norm() >= keep_robot);
                 assert!((p - layout.goal).norm() >= keep_robot);
             }
@@ -494,7 +509,7 @@ mod tests {
         let (p, g) = (crowd.position[3], crowd.goal[3]);
         assert!((p - arrived).norm() > 1.0, "{p} stayed at its goal");
         assert!((p + g).norm() < 1e-12);
-        assert!(on_the_circle(p, &config.scenario.arena), "{p}");
+        assert!(on_the_circle(p), "{p}");
         assert_eq!(crowd.velocity[3], Vec2::zeros());
         assert_eq!(crowd.len(), 20);
     }
@@ -502,7 +517,7 @@ mod tests {
     #[test]
     fn circle_crossing_goals_are_opposite() {
         let config = Config::from_toml(
-            "[scenario]\nname = \"circle_crossing\"\npedestrians = 5\n[scenario.circle_crossing]\njitter = 0.0\n",
+            "[scenario]\nname = \"circle_crossing\"\npedestrians = 5\n",
             "t",
         )
         .unwrap();
@@ -510,9 +525,15 @@ mod tests {
         let mut crowd = Crowd::new(&config.pedestrians, &config.crowd);
         let layout = scenario.spawn(&mut Rng::new(1), 5, &mut crowd);
         assert_eq!(layout.start, Vec2::new(0.0, -4.0));
+        // Start and goal are opposite points of the 4 m circle, each jittered by ±0.5 m.
+        let j = CIRCLE_JITTER;
         for (p, g) in crowd.position.iter().zip(&crowd.goal) {
-            assert!((p + g).norm() < 1e-9);
-            assert!((p.norm() - 4.0).abs() < 1e-9);
+            let sum = p + g;
+            assert!(sum.x.abs() <= 2.0 * j && sum.y.abs() <= 2.0 * j, "{p} {g}");
+            assert!(
+                (p.norm() - 4.0).abs() <= j * std::f64::consts::SQRT_2,
+                "{p}"
+            );
         }
     }
 }

@@ -301,6 +301,9 @@ impl CheckpointReader {
     }
 }
 
+/// Complete checkpoints a run keeps.
+pub const KEEP_CHECKPOINTS: usize = 3;
+
 /// Removes all but the newest `keep` complete checkpoints, and incomplete ones older than the
 /// newest complete one.
 pub fn prune(root: &Path, keep: usize) {

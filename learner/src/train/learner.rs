@@ -22,7 +22,7 @@ use crate::algo::UpdateOutput;
 use crate::algo::{self, Algorithm};
 use crate::batch::DeviceBatch;
 use crate::cpu::training_device;
-use crate::train::checkpoint::{CheckpointReader, CheckpointWriter, prune};
+use crate::train::checkpoint::{CheckpointReader, CheckpointWriter, KEEP_CHECKPOINTS, prune};
 use crate::train::metrics::{EpisodeWindow, MetricsWriter, episode_record, eval_record};
 use crate::train::plots::Plots;
 use crate::train::sampling::{Delivery, Demand, Fetched, Sampler};
@@ -143,7 +143,7 @@ impl Learner {
             Err(e) => tracing::warn!("safetensors export failed: {e}"),
         }
         let dir = w.finish()?;
-        prune(&root, self.config.learner.keep_checkpoints);
+        prune(&root, KEEP_CHECKPOINTS);
         Ok(dir)
     }
 
@@ -265,7 +265,7 @@ impl Learner {
             started: Instant::now(),
             data_wait: Duration::ZERO,
             connect: Every::new(CONNECT_PERIOD),
-            plot: Every::new(Duration::from_secs_f64(learner.plot_interval)),
+            plot: Every::new(PLOT_INTERVAL),
             checkpoint_clock: (learner.checkpoint_seconds > 0.0)
                 .then(|| Every::new(Duration::from_secs_f64(learner.checkpoint_seconds))),
         })
@@ -624,6 +624,8 @@ impl FixedStates {
 
 /// How often the weights publisher connects to subscribers that came since.
 const CONNECT_PERIOD: Duration = Duration::from_millis(50);
+/// How often the PNG plots are redrawn.
+const PLOT_INTERVAL: Duration = Duration::from_secs(60);
 
 /// The services the learner's loop speaks on.
 struct Ports {

@@ -2,7 +2,7 @@
 //! over `sample`, fills a host batch straight from the response and turns it into tensors,
 //! while the learner's thread runs the current update.
 //!
-//! Asynchronous mode keeps up to `learner.prefetch` batches ready. Lockstep mode fetches only
+//! Asynchronous mode keeps up to [`PREFETCH`] batches ready. Lockstep mode fetches only
 //! on demand, so that every request carries the round and the count of priority updates sent
 //! before it (the replay server answers only once both have been applied).
 
@@ -23,6 +23,8 @@ use throng_shared::wire::{SampleRequest, SampleStatus};
 /// The polls for a sample response: a live server answers within its idle sleep (at most 1 ms),
 /// so 20 µs doubling to 400 µs takes an answer soon after it comes without waking this thread
 /// every 20 µs meanwhile (see `throng_shared::backoff`).
+/// Batches kept ready in asynchronous mode: the next update's, and one behind it.
+pub const PREFETCH: usize = 2;
 const RESPONSE_POLL: Backoff = Backoff::new(Duration::from_micros(20), Duration::from_micros(400));
 
 /// What the sampler hands over.
@@ -67,10 +69,7 @@ impl Sampler {
         let depth = if lockstep {
             1
         } else {
-            config
-                .learner
-                .prefetch
-                .min(services::MAX_REQUESTS_IN_FLIGHT)
+            PREFETCH.min(services::MAX_REQUESTS_IN_FLIGHT)
         };
         let (tx, batches) = channel::bounded(depth);
         let (demand_tx, demand_rx) = if lockstep {

@@ -4,40 +4,13 @@ use serde::{Deserialize, Serialize};
 
 use super::checker::Checker;
 
-/// `[pedestrians]`: the people and their Helbing–Molnár social force.
+/// `[pedestrians]`: the people. Their social force is Helbing and Molnár's with its published
+/// constants (`actor/src/sim/crowd.rs`, `helbing_molnar`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PedestrianConfig {
     /// Body radius (m).
     pub radius: f64,
-    /// Relaxation time toward the desired velocity (s).
-    pub tau: f64,
-    /// Strength V0 of the pedestrian repulsion V0·exp(−b/σ) (m²/s²).
-    pub v0: f64,
-    /// Range σ of the pedestrian repulsion (m).
-    pub sigma: f64,
-    /// The other's step Δt taken into the repulsion's ellipse (s).
-    pub step_time_ellipse: f64,
-    /// Strength U0 of the wall repulsion U0·exp(−d/R) (m²/s²).
-    pub u0: f64,
-    /// Range R of the wall repulsion (m).
-    pub wall_range: f64,
-    /// Field of view (degrees); forces from behind it are weakened.
-    pub fov_deg: f64,
-    /// Weight of forces from outside the field of view.
-    pub out_of_view_factor: f64,
-    /// Mean of the desired speed's normal distribution (m/s).
-    pub speed_mean: f64,
-    /// Standard deviation of the desired speed (m/s).
-    pub speed_std: f64,
-    /// Lower clip of the desired speed (m/s).
-    pub speed_min: f64,
-    /// Upper clip of the desired speed (m/s).
-    pub speed_max: f64,
-    /// Speed cap as a multiple of the desired speed.
-    pub max_speed_factor: f64,
-    /// Interactions beyond this centre distance are skipped (m).
-    pub interaction_range: f64,
     /// Integration sub-steps per control step.
     pub substeps: u32,
     /// A pedestrian within this distance of its goal picks the next one (m).
@@ -48,32 +21,6 @@ impl PedestrianConfig {
     /// Checks `[pedestrians]`.
     pub fn check(&self, c: &mut Checker) {
         c.positive("radius", self.radius);
-        c.positive("tau", self.tau);
-        c.non_negative("v0", self.v0);
-        c.positive("sigma", self.sigma);
-        c.non_negative("step_time_ellipse", self.step_time_ellipse);
-        c.non_negative("u0", self.u0);
-        c.positive("wall_range", self.wall_range);
-        c.require(
-            "fov_deg",
-            self.fov_deg > 0.0 && self.fov_deg <= 360.0,
-            "must be in (0, 360]",
-        );
-        c.unit("out_of_view_factor", self.out_of_view_factor);
-        c.positive("speed_mean", self.speed_mean);
-        c.non_negative("speed_std", self.speed_std);
-        c.positive("speed_min", self.speed_min);
-        c.require(
-            "speed_max",
-            self.speed_max >= self.speed_min,
-            "must be at least speed_min",
-        );
-        c.require(
-            "max_speed_factor",
-            self.max_speed_factor >= 1.0,
-            "must be at least 1",
-        );
-        c.positive("interaction_range", self.interaction_range);
         c.at_least_one("substeps", u64::from(self.substeps));
         c.positive("goal_tolerance", self.goal_tolerance);
     }

@@ -121,24 +121,13 @@ pub enum EpsilonSchedule {
     Linear,
 }
 
-/// `[exploration]`: DQN's ε-greedy exploration on the actors (the Ape-X ladder).
+/// `[exploration]`: DQN's ε-greedy exploration on the actors (the Ape-X ladder, with Horgan et
+/// al.'s constants in `actor/src/process/exploration.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExplorationConfig {
-    /// ε of the run's first environment; the last one's is base^(1 + alpha).
-    pub base: f64,
-    /// The ladder's exponent spread.
-    pub alpha: f64,
     /// Env steps of each actor over which ε falls from 1 to its ladder value (0 = none).
     pub warmup_steps: u64,
-}
-
-impl ExplorationConfig {
-    /// Checks `[exploration]`.
-    pub fn check(&self, c: &mut Checker) {
-        c.unit("base", self.base);
-        c.non_negative("alpha", self.alpha);
-    }
 }
 
 /// `[actor_critic]`: what DDPG and TD3 share (learner/src/algo/actor_critic.rs).

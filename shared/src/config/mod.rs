@@ -46,8 +46,8 @@ pub use run::{
     RunConfig, ServicesConfig,
 };
 pub use scenario::{
-    ArenaConfig, CircleCrossingConfig, CustomConfig, EpisodeConfig, HallwayConfig, ScenarioConfig,
-    ScenarioKind, SquareCrossingConfig,
+    CircleCrossingConfig, CustomConfig, EpisodeConfig, HallwayConfig, ScenarioConfig, ScenarioKind,
+    SquareCrossingConfig,
 };
 
 use layers::{check_keys, merge, parse_override, parse_table, sets_key};
@@ -420,7 +420,6 @@ impl Config {
         c.section("baseline", |c| self.baseline.check(c));
         c.section("network", |c| self.network.check(c, self.laser.beams()));
         c.section("dqn", |c| self.dqn.check(c));
-        c.section("exploration", |c| self.exploration.check(c));
         c.section("actor_critic", |c| self.actor_critic.check(c));
         c.section("ddpg", |c| self.ddpg.check(c));
         c.section("td3", |c| self.td3.check(c));

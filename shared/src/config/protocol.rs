@@ -94,14 +94,9 @@ impl Protocol {
                 config.episode.max_time = 25.0;
             }
             Protocol::CrowdNavPlus => {
-                let s = &mut config.scenario;
-                s.name = ScenarioKind::Arena;
-                s.pedestrians = 20;
-                s.arena.half_size = 6.0;
-                s.arena.min_start_goal = 8.0;
-                s.arena.circle_radius = 6.0 * std::f64::consts::SQRT_2;
-                s.arena.spawn_noise = 2.0;
-                s.arena.spawn_clearance = 0.25;
+                // The arena's geometry is CrowdNav++'s (actor/src/sim/scenario.rs `arena`).
+                config.scenario.name = ScenarioKind::Arena;
+                config.scenario.pedestrians = 20;
                 let orca = &mut config.crowd.orca;
                 orca.preferred_speed = 1.0;
                 orca.neighbor_distance = 10.0;

@@ -32,14 +32,11 @@ pub struct ReplayConfig {
     pub capacity: usize,
     /// Priority exponent α.
     pub alpha: f64,
-    /// Importance-weight exponent β at the start.
+    /// Importance-weight exponent β at the start (it rises over the replay server's
+    /// `BETA_ANNEALING_SAMPLES`).
     pub beta_start: f64,
     /// ... and at the end.
     pub beta_end: f64,
-    /// Sampled transitions over which β rises.
-    pub beta_samples: u64,
-    /// Added to every |δ| so that no priority is 0.
-    pub priority_epsilon: f64,
     /// Sampling starts at this many stored transitions.
     pub min_size: usize,
     /// The rate limiter's target ratio.
@@ -66,7 +63,6 @@ impl ReplayConfig {
         c.non_negative("alpha", self.alpha);
         c.non_negative("beta_start", self.beta_start);
         c.non_negative("beta_end", self.beta_end);
-        c.positive("priority_epsilon", self.priority_epsilon);
         c.require(
             "min_size",
             self.min_size >= 1 && self.min_size <= self.capacity,

@@ -11,6 +11,12 @@ enum Fate {
     Moved(&'static str),
     /// Its branch is gone: a saved value that selected today's behaviour is dropped.
     Removed(Holds),
+    /// Its value is now a constant of the code, whose is named here: a saved value equal to it
+    /// is dropped.
+    Fixed(&'static str, &'static str),
+    /// It tuned the machinery, not what a run learns or a policy does; now the constant named
+    /// here. Any saved value is dropped.
+    Internal(&'static str),
 }
 
 /// Which saved values of a removed key today's code still reproduces.
@@ -24,7 +30,7 @@ enum Holds {
 }
 
 /// Every retired key (dotted) and its fate, with the reason in the notebook
-/// (docs/notebook/2026-12-22-crowds.md, "The configuration's cleanup").
+/// (docs/notebook/2026-12-23-config.md).
 const RETIRED: &[(&str, Fate)] = &[
     ("dqn.double", Fate::Moved("ablation.double_dqn")),
     ("network.dueling", Fate::Moved("ablation.dueling")),
@@ -80,7 +86,100 @@ const RETIRED: &[(&str, Fate)] = &[
         Fate::Removed(Holds::Same("actor_critic.noise_sigma")),
     ),
     ("ddpg.noise_decay_steps", Fate::Removed(Holds::Any)),
+    // Published constants, and settings of the machinery no run tuned (issue 36: the
+    // configuration holds what users need).
+    ("pedestrians.tau", Fate::Fixed("0.5", HELBING_MOLNAR)),
+    ("pedestrians.v0", Fate::Fixed("2.1", HELBING_MOLNAR)),
+    ("pedestrians.sigma", Fate::Fixed("0.3", HELBING_MOLNAR)),
+    (
+        "pedestrians.step_time_ellipse",
+        Fate::Fixed("0.4", HELBING_MOLNAR),
+    ),
+    ("pedestrians.u0", Fate::Fixed("10.0", HELBING_MOLNAR)),
+    ("pedestrians.wall_range", Fate::Fixed("0.2", HELBING_MOLNAR)),
+    ("pedestrians.fov_deg", Fate::Fixed("200.0", HELBING_MOLNAR)),
+    (
+        "pedestrians.out_of_view_factor",
+        Fate::Fixed("0.5", HELBING_MOLNAR),
+    ),
+    (
+        "pedestrians.speed_mean",
+        Fate::Fixed("1.34", HELBING_MOLNAR),
+    ),
+    ("pedestrians.speed_std", Fate::Fixed("0.26", HELBING_MOLNAR)),
+    ("pedestrians.speed_min", Fate::Fixed("0.5", HELBING_MOLNAR)),
+    ("pedestrians.speed_max", Fate::Fixed("1.8", HELBING_MOLNAR)),
+    (
+        "pedestrians.max_speed_factor",
+        Fate::Fixed("1.3", HELBING_MOLNAR),
+    ),
+    (
+        "pedestrians.interaction_range",
+        Fate::Fixed("3.0", HELBING_MOLNAR),
+    ),
+    ("scenario.arena.half_size", Fate::Fixed("6.0", ARENA)),
+    ("scenario.arena.min_start_goal", Fate::Fixed("8.0", ARENA)),
+    (
+        "scenario.arena.circle_radius",
+        Fate::Fixed("8.485281374238571", ARENA),
+    ),
+    ("scenario.arena.spawn_noise", Fate::Fixed("2.0", ARENA)),
+    ("scenario.arena.spawn_clearance", Fate::Fixed("0.25", ARENA)),
+    (
+        "scenario.circle_crossing.jitter",
+        Fate::Fixed(
+            "0.5",
+            "CrowdNav's (actor/src/sim/scenario.rs `CIRCLE_JITTER`)",
+        ),
+    ),
+    ("baseline.tau", Fate::Fixed("0.5", SOCIAL_FORCE_ROBOT)),
+    (
+        "baseline.wall_strength",
+        Fate::Fixed("5.0", SOCIAL_FORCE_ROBOT),
+    ),
+    (
+        "baseline.wall_range",
+        Fate::Fixed("0.3", SOCIAL_FORCE_ROBOT),
+    ),
+    ("exploration.base", Fate::Fixed("0.4", APE_X)),
+    ("exploration.alpha", Fate::Fixed("7.0", APE_X)),
+    (
+        "replay.beta_samples",
+        Fate::Fixed(
+            "50000000",
+            "replay-server/src/server.rs `BETA_ANNEALING_SAMPLES`",
+        ),
+    ),
+    (
+        "replay.priority_epsilon",
+        Fate::Fixed("1e-6", "replay-server/src/table.rs `PRIORITY_EPSILON`"),
+    ),
+    (
+        "learner.eval_seed",
+        Fate::Fixed("9000", "actor/src/process/evaluator.rs `EVALUATION_SEED`"),
+    ),
+    (
+        "actor.retry_buffer",
+        Fate::Internal("actor/src/process/actor.rs `RETRY_BUFFER`"),
+    ),
+    (
+        "learner.keep_checkpoints",
+        Fate::Internal("learner/src/train/checkpoint.rs `KEEP_CHECKPOINTS`"),
+    ),
+    (
+        "learner.prefetch",
+        Fate::Internal("learner/src/train/sampling.rs `PREFETCH`"),
+    ),
+    (
+        "learner.plot_interval",
+        Fate::Internal("learner/src/train/learner.rs `PLOT_INTERVAL`"),
+    ),
 ];
+
+const HELBING_MOLNAR: &str = "Helbing and Molnár's (actor/src/sim/crowd.rs `helbing_molnar`)";
+const ARENA: &str = "CrowdNav++'s (actor/src/sim/scenario.rs `arena`)";
+const SOCIAL_FORCE_ROBOT: &str = "the Social Force robot's (actor/src/policy.rs)";
+const APE_X: &str = "Horgan et al.'s (actor/src/process/exploration.rs)";
 
 /// TD3's own discount, learning rates and τ, which it read from `[ddpg]` until they were split.
 const TD3_OWN: [&str; 4] = [
@@ -114,6 +213,10 @@ pub(super) fn refuse_retired(
                          Gaussian with a fixed actor_critic.noise_sigma)"
                             .to_string()
                     }
+                    Fate::Fixed(value, whose) => {
+                        format!("no longer a key: it is fixed at {value}, {whose}")
+                    }
+                    Fate::Internal(whose) => format!("no longer a key: it is {whose}"),
                 },
             ));
         }
@@ -151,18 +254,21 @@ pub(super) fn carry_over(table: &mut toml::Table, origin: &str) -> Result<(), Co
         };
         match fate {
             Fate::Moved(new) => put(table, new, value),
-            Fate::Removed(holds) => {
-                let kept = match holds {
-                    Holds::Any => true,
-                    Holds::Value(text) => text.parse::<toml::Value>().ok() == Some(value.clone()),
-                    Holds::Same(other) => get(table, other) == Some(&value),
+            Fate::Internal(_) => {}
+            Fate::Removed(_) | Fate::Fixed(..) => {
+                let kept = match fate {
+                    Fate::Removed(Holds::Value(text)) | Fate::Fixed(text, _) => {
+                        text.parse::<toml::Value>().ok() == Some(value.clone())
+                    }
+                    Fate::Removed(Holds::Same(other)) => get(table, other) == Some(&value),
+                    _ => true,
                 };
                 if !kept {
                     return Err(ConfigError::Key {
                         origin: origin.to_string(),
                         key: key.to_string(),
                         message: format!(
-                            "was {value}, a branch this build no longer has (it reproduces only \
+                            "was {value}, which this build no longer has (it reproduces only \
                              today's behaviour)"
                         ),
                     });
@@ -183,14 +289,18 @@ pub(super) fn get<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Val
     t.get(last)
 }
 
-/// Removes and returns the value at dotted `key`.
+/// Removes and returns the value at dotted `key`, and the tables on its way that this leaves
+/// empty (a table whose keys are all retired, such as `[scenario.arena]`, is retired with them).
 fn take(table: &mut toml::Table, key: &str) -> Option<toml::Value> {
-    let (parent, last) = key.rsplit_once('.').unwrap_or(("", key));
-    let mut t = table;
-    for part in parent.split('.').filter(|p| !p.is_empty()) {
-        t = t.get_mut(part)?.as_table_mut()?;
+    let Some((head, rest)) = key.split_once('.') else {
+        return table.remove(key);
+    };
+    let inner = table.get_mut(head)?.as_table_mut()?;
+    let value = take(inner, rest);
+    if value.is_some() && inner.is_empty() {
+        table.remove(head);
     }
-    t.remove(last)
+    value
 }
 
 /// Sets dotted `key` to `value`, making the tables on the way (nothing where one of them is not

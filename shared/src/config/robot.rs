@@ -156,20 +156,15 @@ impl RewardConfig {
     }
 }
 
-/// `[baseline]`: the Social Force robot.
+/// `[baseline]`: the Social Force robot (its relaxation time and wall repulsion are fixed in
+/// `actor/src/policy.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BaselineConfig {
-    /// Relaxation time toward the waypoint at full speed (s).
-    pub tau: f64,
     /// A of the repulsion A·exp((r − d)/B) from people (m/s²).
     pub person_strength: f64,
     /// B of the repulsion from people (m).
     pub person_range: f64,
-    /// A of the repulsion from walls (m/s²).
-    pub wall_strength: f64,
-    /// B of the repulsion from walls (m).
-    pub wall_range: f64,
     /// The Social Force and ORCA robots see people whose edge is within this (m; 0 = everyone).
     pub sensor_range: f64,
 }
@@ -177,11 +172,8 @@ pub struct BaselineConfig {
 impl BaselineConfig {
     /// Checks `[baseline]`.
     pub fn check(&self, c: &mut Checker) {
-        c.positive("tau", self.tau);
         c.non_negative("sensor_range", self.sensor_range);
         c.non_negative("person_strength", self.person_strength);
         c.positive("person_range", self.person_range);
-        c.non_negative("wall_strength", self.wall_strength);
-        c.positive("wall_range", self.wall_range);
     }
 }

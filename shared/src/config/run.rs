@@ -51,8 +51,6 @@ pub struct ActorConfig {
     pub envs: usize,
     /// Pull new weights every this many env steps per environment.
     pub weights_poll_steps: u64,
-    /// Transitions held while no replay server listens.
-    pub retry_buffer: usize,
     /// Run under SCHED_IDLE, never preempting the learner.
     pub yield_to_learner: bool,
 }
@@ -89,22 +87,14 @@ pub struct LearnerConfig {
     pub checkpoint_interval: u64,
     /// ... and at least every this many seconds (0 = only by updates).
     pub checkpoint_seconds: f64,
-    /// Checkpoints kept.
-    pub keep_checkpoints: usize,
     /// Stop after this many updates (0 = until stopped).
     pub max_updates: u64,
-    /// Batches fetched ahead on the sampling thread.
-    pub prefetch: usize,
     /// Pieces each update's batch is split into, one per core.
     pub batch_parts: usize,
     /// Greedy evaluation every this many updates (0 = off).
     pub eval_interval: u64,
     /// Episodes of each evaluation.
     pub eval_episodes: usize,
-    /// Seed of the evaluation episodes.
-    pub eval_seed: u64,
-    /// Refresh the plots every this many seconds.
-    pub plot_interval: f64,
 }
 
 impl LearnerConfig {
@@ -118,10 +108,7 @@ impl LearnerConfig {
             self.checkpoint_seconds >= 0.0 && self.checkpoint_seconds.is_finite(),
             "must be zero (off) or a number of seconds",
         );
-        c.at_least_one("keep_checkpoints", self.keep_checkpoints as u64);
-        c.at_least_one("prefetch", self.prefetch as u64);
         c.at_least_one("batch_parts", self.batch_parts as u64);
-        c.positive("plot_interval", self.plot_interval);
     }
 }
 

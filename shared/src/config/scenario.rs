@@ -68,8 +68,6 @@ pub struct ScenarioConfig {
     pub circle_crossing: CircleCrossingConfig,
     /// `[scenario.square_crossing]`.
     pub square_crossing: SquareCrossingConfig,
-    /// `[scenario.arena]`.
-    pub arena: ArenaConfig,
     /// `[scenario.custom]`.
     pub custom: CustomConfig,
 }
@@ -100,8 +98,6 @@ pub struct HallwayConfig {
 pub struct CircleCrossingConfig {
     /// Radius of the people's circle and the robot's crossing (m).
     pub radius: f64,
-    /// Uniform jitter of each person's start and goal (m).
-    pub jitter: f64,
 }
 
 /// `[scenario.square_crossing]`: CrowdNav's square.
@@ -110,23 +106,6 @@ pub struct CircleCrossingConfig {
 pub struct SquareCrossingConfig {
     /// Side of the square (m).
     pub width: f64,
-}
-
-/// `[scenario.arena]`: CrowdNav++'s open arena (`crowd_sim_var_num.py`, holonomic robot).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArenaConfig {
-    /// Half the side of the square the robot's start and waypoint are drawn from (m).
-    pub half_size: f64,
-    /// Least distance between the robot's start and its waypoint (m).
-    pub min_start_goal: f64,
-    /// Radius of the circle people start on (m); each walks to the opposite point.
-    pub circle_radius: f64,
-    /// Each start is moved by uniform [0, spawn_noise) m in x and in y (CrowdNav++'s noise is
-    /// one-sided).
-    pub spawn_noise: f64,
-    /// Least edge-to-edge gap between a new person and every other body and goal at spawn (m).
-    pub spawn_clearance: f64,
 }
 
 /// `[scenario.custom]`: a world from geometry and routes.
@@ -169,26 +148,9 @@ impl ScenarioConfig {
         }
         c.section("circle_crossing", |c| {
             c.positive("radius", self.circle_crossing.radius);
-            c.non_negative("jitter", self.circle_crossing.jitter);
         });
         c.section("square_crossing", |c| {
             c.positive("width", self.square_crossing.width);
-        });
-        c.section("arena", |c| {
-            let a = &self.arena;
-            c.positive("half_size", a.half_size);
-            c.non_negative("spawn_noise", a.spawn_noise);
-            c.non_negative("spawn_clearance", a.spawn_clearance);
-            c.require(
-                "min_start_goal",
-                a.min_start_goal >= 0.0 && a.min_start_goal < 2.0 * a.half_size,
-                "must be at least 0 and under the square's side (2 x half_size)",
-            );
-            c.require(
-                "circle_radius",
-                a.circle_radius > robot_radius + person_radius,
-                "must leave room between the people's circle and its centre",
-            );
         });
         if self.name == ScenarioKind::CircleCrossing {
             let r = self.circle_crossing.radius;

@@ -94,7 +94,7 @@ fn impossible_scenarios_are_refused_naming_the_field() {
             "scenario.hallway.width",
         ),
         ("[laser]\nfov_deg = 400.0\n", "laser.fov_deg"),
-        ("[pedestrians]\nfov_deg = 361.0\n", "pedestrians.fov_deg"),
+        ("[pedestrians]\nradius = 0.0\n", "pedestrians.radius"),
         ("[laser]\nresolution_deg = 0.5\n", "laser.resolution_deg"),
         // Keys of nested sections and list elements carry their whole path.
         (
@@ -279,6 +279,17 @@ fn a_retired_key_is_refused_with_its_new_name() {
         err.contains("ddpg.noise") && err.contains("removed"),
         "{err}"
     );
+    // A published constant, and a setting of the machinery, are named where they now live.
+    for (set, whose) in [
+        ("pedestrians.v0=3.0", "helbing_molnar"),
+        ("learner.prefetch=4", "PREFETCH"),
+    ] {
+        let err = Config::load(None, &[set.into()]).unwrap_err().to_string();
+        assert!(
+            err.contains(whose) && err.contains("no longer a key"),
+            "{set}: {err}"
+        );
+    }
     // A TD3 file that sets the discount in [ddpg], as TD3 read it before [td3] had its own.
     let err = Config::from_toml(
         "[run]\nalgorithm = \"td3\"\n[ddpg]\ngamma = 0.9\n",
@@ -311,10 +322,21 @@ fn a_configuration_an_earlier_build_wrote_is_carried_over_to_todays_keys() {
     assert_eq!(config.actor_critic.batch_size, 32);
     assert_eq!(config.actor_critic.noise_sigma, 0.2);
     assert!(!config.ablation.double_dqn && !config.ablation.return_cap);
-    // A saved value that selected a removed branch cannot be reproduced: refused.
-    for removed in ["noise = \"ou\"", "noise_sigma_min = 0.05"] {
-        let text = format!("[ddpg]\nnoise_sigma = 0.1\n{removed}\n");
-        let err = Config::from_saved_toml(&text, "policy")
+    // Published constants at their value and the machinery's settings at any are dropped.
+    let old = "[pedestrians]\nv0 = 2.1\n[scenario.arena]\ncircle_radius = 8.485281374238571\n\
+               [learner]\nprefetch = 4\n";
+    assert_eq!(
+        Config::from_saved_toml(old, "policy").unwrap(),
+        Config::default()
+    );
+    // A saved value that selected a removed branch, or another constant, cannot be reproduced:
+    // refused.
+    for text in [
+        "[ddpg]\nnoise_sigma = 0.1\nnoise = \"ou\"\n",
+        "[ddpg]\nnoise_sigma = 0.1\nnoise_sigma_min = 0.05\n",
+        "[pedestrians]\nv0 = 3.0\n",
+    ] {
+        let err = Config::from_saved_toml(text, "policy")
             .unwrap_err()
             .to_string();
         assert!(
