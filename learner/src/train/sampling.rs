@@ -11,14 +11,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError, Sender};
+use iceoryx2::pending_response::PendingResponse;
+use iceoryx2::port::client::Client;
+use iceoryx2::response::Response;
 
 use crate::batch::{DeviceBatch, HostBatch};
 use throng_networks::network::device;
 use throng_shared::backoff::Backoff;
 use throng_shared::config::Config;
-use throng_shared::services::{self, RunNamespace};
+use throng_shared::services::{self, Ipc, RunNamespace};
 use throng_shared::stop::Stop;
-use throng_shared::wire::{SampleRequest, SampleStatus};
+use throng_shared::wire::{SampleRequest, SampleResponseHeader, SampleStatus, SampledTransition};
 
 /// The polls for a sample response: a live server answers within its idle sleep (at most 1 ms),
 /// so 20 µs doubling to 400 µs takes an answer soon after it comes without waking this thread
@@ -125,6 +128,52 @@ impl Drop for Sampler {
     }
 }
 
+/// The sampler's port on `sample`.
+type SampleClient = Client<Ipc, SampleRequest, (), [SampledTransition], SampleResponseHeader>;
+/// A request sent on it, until its answer is read.
+type SamplePending =
+    PendingResponse<Ipc, SampleRequest, (), [SampledTransition], SampleResponseHeader>;
+
+/// What one sample request came to.
+enum Answer {
+    /// The replay server's answer, and the request it answers (dropped after it).
+    Response(
+        Response<Ipc, [SampledTransition], SampleResponseHeader>,
+        SamplePending,
+    ),
+    /// None: no replay server (yet, or it is restarting), or one that died holding the
+    /// request (a live one answers at once).
+    Unanswered,
+    /// The learner is stopping.
+    Stopped,
+}
+
+/// Sends `request` and waits up to `timeout` for its answer.
+fn ask(
+    client: &SampleClient,
+    request: SampleRequest,
+    timeout: Duration,
+    stop: &Stop,
+) -> Result<Answer> {
+    let attempt = Instant::now();
+    let pending = client
+        .send_copy(request)
+        .context("sending a sample request")?;
+    let mut poll = RESPONSE_POLL;
+    loop {
+        if let Some(response) = pending.receive().context("receiving a sample response")? {
+            return Ok(Answer::Response(response, pending));
+        }
+        if stop.requested() {
+            return Ok(Answer::Stopped);
+        }
+        if pending.number_of_server_connections() == 0 || attempt.elapsed() >= timeout {
+            return Ok(Answer::Unanswered);
+        }
+        poll.sleep();
+    }
+}
+
 fn fetch_loop(
     config: &Config,
     ns: &RunNamespace,
@@ -159,34 +208,16 @@ fn fetch_loop(
         };
         let mut server_wait = Duration::ZERO;
         loop {
-            if stop.requested() {
-                return Ok(());
-            }
             let attempt = Instant::now();
-            let pending = client
-                .send_copy(request)
-                .context("sending a sample request")?;
-            let mut poll = RESPONSE_POLL;
-            let response = loop {
-                if let Some(r) = pending.receive().context("receiving a sample response")? {
-                    break Some(r);
+            // The request outlives its response, as iceoryx2 hands them out.
+            let (_pending, response) = match ask(&client, request, response_timeout, stop)? {
+                Answer::Response(response, pending) => (pending, response),
+                Answer::Unanswered => {
+                    std::thread::sleep(Duration::from_millis(20));
+                    server_wait += attempt.elapsed();
+                    continue;
                 }
-                if stop.requested() {
-                    return Ok(());
-                }
-                // No replay server (yet, or it is restarting), or one that died holding the
-                // request (a live one answers at once): ask again shortly.
-                if pending.number_of_server_connections() == 0
-                    || attempt.elapsed() >= response_timeout
-                {
-                    break None;
-                }
-                poll.sleep();
-            };
-            let Some(response) = response else {
-                std::thread::sleep(Duration::from_millis(20));
-                server_wait += attempt.elapsed();
-                continue;
+                Answer::Stopped => return Ok(()),
             };
             let status = response.user_header().status;
             if status == SampleStatus::Ok as u32 {
