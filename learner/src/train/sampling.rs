@@ -155,6 +155,11 @@ fn ask(
     timeout: Duration,
     stop: &Stop,
 ) -> Result<Answer> {
+    // Checked before every request too: a live server that answers at once (not enough data
+    // yet) must not keep the sampler from stopping.
+    if stop.requested() {
+        return Ok(Answer::Stopped);
+    }
     let attempt = Instant::now();
     let pending = client
         .send_copy(request)

@@ -29,6 +29,20 @@ enum Holds {
     Any,
 }
 
+impl Fate {
+    /// Whether dropping a saved `value` of this retired key (from `table`) keeps what it
+    /// configured: today's code does what that value did.
+    fn keeps(&self, table: &toml::Table, value: &toml::Value) -> bool {
+        match self {
+            Fate::Moved(_) | Fate::Internal(_) | Fate::Removed(Holds::Any) => true,
+            Fate::Removed(Holds::Value(text)) | Fate::Fixed(text, _) => {
+                text.parse::<toml::Value>().ok().as_ref() == Some(value)
+            }
+            Fate::Removed(Holds::Same(other)) => get(table, other) == Some(value),
+        }
+    }
+}
+
 /// Every retired key (dotted) and its fate, with the reason in the notebook
 /// (docs/notebook/2026-12-23-config.md).
 const RETIRED: &[(&str, Fate)] = &[
@@ -252,28 +266,19 @@ pub(super) fn carry_over(table: &mut toml::Table, origin: &str) -> Result<(), Co
         let Some(value) = take(table, key) else {
             continue;
         };
-        match fate {
-            Fate::Moved(new) => put(table, new, value),
-            Fate::Internal(_) => {}
-            Fate::Removed(_) | Fate::Fixed(..) => {
-                let kept = match fate {
-                    Fate::Removed(Holds::Value(text)) | Fate::Fixed(text, _) => {
-                        text.parse::<toml::Value>().ok() == Some(value.clone())
-                    }
-                    Fate::Removed(Holds::Same(other)) => get(table, other) == Some(&value),
-                    _ => true,
-                };
-                if !kept {
-                    return Err(ConfigError::Key {
-                        origin: origin.to_string(),
-                        key: key.to_string(),
-                        message: format!(
-                            "was {value}, which this build no longer has (it reproduces only \
-                             today's behaviour)"
-                        ),
-                    });
-                }
-            }
+        if let Fate::Moved(new) = fate {
+            put(table, new, value);
+            continue;
+        }
+        if !fate.keeps(table, &value) {
+            return Err(ConfigError::Key {
+                origin: origin.to_string(),
+                key: key.to_string(),
+                message: format!(
+                    "was {value}, which this build no longer has (it reproduces only today's \
+                     behaviour)"
+                ),
+            });
         }
     }
     Ok(())
