@@ -37,6 +37,12 @@ pub const RESULTS_TABLE: Markers = Markers {
     end: "<!-- shipped:end -->",
 };
 
+/// RESULTS.md's second table: every shipped model's recipe over its training seeds.
+pub const RECIPES_TABLE: Markers = Markers {
+    begin: "<!-- recipes:begin (written by `actor models --write` from the records; edits here are lost) -->",
+    end: "<!-- recipes:end -->",
+};
+
 /// How a model was trained, as its card says.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -62,6 +68,11 @@ pub struct ModelCard {
     /// Anything else a user should know (other seeds, what it is not for).
     #[serde(default)]
     pub notes: String,
+    /// The record folders of every training seed of its recipe, this model's `records` among
+    /// them, relative to the repository's root (the models folder's parent). Empty: this
+    /// model's seed alone.
+    #[serde(default)]
+    pub seeds: Vec<String>,
 }
 
 /// A model folder read whole.
@@ -75,6 +86,8 @@ pub struct ShippedModel {
     pub config_diff: Vec<String>,
     /// Its records, by file name.
     pub records: Vec<(String, Record)>,
+    /// The records of each training seed of its recipe (the card's `seeds`).
+    pub seeds: Vec<Vec<Record>>,
 }
 
 /// Why the models could not be read.
@@ -172,11 +185,34 @@ pub fn read_model(folder: &Path) -> Result<ShippedModel, CardError> {
     if records.is_empty() {
         return Err(CardError::NoRecord(folder.to_path_buf()));
     }
+    let root = folder.join("../..");
+    let same = |a: &Path, b: &Path| a.canonicalize().ok() == b.canonicalize().ok();
+    if !card.seeds.is_empty() && !card.seeds.iter().any(|d| same(&root.join(d), &record_dir)) {
+        return Err(CardError::Card {
+            path: card_path,
+            message: format!(
+                "`seeds` must name this model's own records ({}) among its recipe's seeds",
+                record_dir.display()
+            ),
+        });
+    }
+    let seeds = if card.seeds.is_empty() {
+        vec![records.iter().map(|(_, r)| r.clone()).collect()]
+    } else {
+        card.seeds
+            .iter()
+            .map(|dir| {
+                let records = read_records(&root.join(dir))?;
+                Ok(records.into_iter().map(|(_, r)| r).collect())
+            })
+            .collect::<Result<_, CardError>>()?
+    };
     Ok(ShippedModel {
         name: file_name(folder),
         card,
         config_diff: policy.config.differences_from_defaults(),
         records,
+        seeds,
     })
 }
 
@@ -248,6 +284,14 @@ pub fn readme_section(models: &[ShippedModel]) -> String {
         if !c.notes.is_empty() {
             let _ = writeln!(out, "- {}", c.notes);
         }
+        if !c.seeds.is_empty() {
+            let seeds: Vec<String> = c.seeds.iter().map(|d| format!("`{d}`")).collect();
+            let _ = writeln!(
+                out,
+                "- its recipe's training seeds, in RESULTS.md's recipe table: {}",
+                seeds.join(", ")
+            );
+        }
         for (file, record) in &model.records {
             let command = record.command.as_str();
             let _ = writeln!(out, "- `{file}`: `{command}`");
@@ -284,11 +328,10 @@ fn column(record: &Record) -> String {
 /// The columns in the order the field reads them: the hallway, then CrowdNav's protocols.
 const COLUMN_ORDER: [&str; 4] = ["hallway", "crowdnav", "crowdnav-plus", "square-crossing"];
 
-/// RESULTS.md's first table: success and person collisions of each row in each world, each
-/// cell linked to its record.
-pub fn results_table(rows: &[ResultsRow]) -> String {
+/// The worlds `records` evaluated, in [`COLUMN_ORDER`] (others after).
+fn columns<'a>(records: impl Iterator<Item = &'a Record>) -> Vec<String> {
     let mut columns: Vec<String> = Vec::new();
-    for (_, record) in rows.iter().flat_map(|r| &r.records) {
+    for record in records {
         let c = column(record);
         if !columns.contains(&c) {
             columns.push(c);
@@ -301,13 +344,26 @@ pub fn results_table(rows: &[ResultsRow]) -> String {
             .unwrap_or(COLUMN_ORDER.len())
     };
     columns.sort_by_key(rank);
-    let mut out = String::from("| policy |");
-    for c in &columns {
+    columns
+}
+
+/// A table's header: `first`, then one column per world.
+fn header(first: &str, columns: &[String]) -> String {
+    let mut out = format!("| {first} |");
+    for c in columns {
         let _ = write!(out, " {c} |");
     }
     out.push_str("\n|---|");
     out.push_str(&"---|".repeat(columns.len()));
     out.push('\n');
+    out
+}
+
+/// RESULTS.md's first table: success and person collisions of each row in each world, each
+/// cell linked to its record.
+pub fn results_table(rows: &[ResultsRow]) -> String {
+    let columns = columns(rows.iter().flat_map(|r| &r.records).map(|(_, r)| r));
+    let mut out = header("policy", &columns);
     for row in rows {
         let _ = write!(out, "| {} |", row.label);
         for c in &columns {
@@ -325,6 +381,53 @@ pub fn results_table(rows: &[ResultsRow]) -> String {
                 })
                 .unwrap_or_else(|| " |".to_string());
             out.push_str(&cell);
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// RESULTS.md's second table: each shipped model's recipe over its training seeds, in each
+/// world of the model's first record there: success mean (min–max) / person collisions mean,
+/// and the seeds, each seed's record being the one of the same protocol and evaluation seed.
+pub fn recipe_table(models: &[ShippedModel], shown: &str) -> String {
+    let columns = columns(models.iter().flat_map(|m| &m.records).map(|(_, r)| r));
+    let mut out = header("recipe (its shipped model)", &columns);
+    for model in models {
+        let _ = write!(out, "| [`{0}`]({shown}/README.md#{0}) |", model.name);
+        for c in &columns {
+            let Some((_, own)) = model.records.iter().find(|(_, r)| &column(r) == c) else {
+                out.push_str(" |");
+                continue;
+            };
+            let per_seed: Vec<&Record> = model
+                .seeds
+                .iter()
+                .filter_map(|records| {
+                    records
+                        .iter()
+                        .find(|r| column(r) == *c && r.summary.seed == own.summary.seed)
+                })
+                .collect();
+            // The model's own seed is among them (read_model checks), so there is one at least.
+            let n = per_seed.len() as f64;
+            let success: Vec<f64> = per_seed
+                .iter()
+                .map(|r| 100.0 * r.summary.success_rate)
+                .collect();
+            let mean = success.iter().sum::<f64>() / n;
+            let lo = success.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = success.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let collisions = per_seed
+                .iter()
+                .map(|r| 100.0 * r.summary.person_collision_rate)
+                .sum::<f64>()
+                / n;
+            let cell = match per_seed.len() {
+                1 => format!("{mean:.1} / {collisions:.1} (1 seed)"),
+                k => format!("{mean:.1} ({lo:.1}–{hi:.1}) / {collisions:.1} ({k} seeds)"),
+            };
+            let _ = write!(out, " {cell} |");
         }
         out.push('\n');
     }
@@ -429,6 +532,61 @@ mod tests {
         };
         r.summary.success_rate = success;
         r
+    }
+
+    fn model(name: &str, records: Vec<Record>, seeds: Vec<Vec<Record>>) -> ShippedModel {
+        ShippedModel {
+            name: name.to_string(),
+            card: ModelCard {
+                algorithm: String::new(),
+                run_id: String::new(),
+                commit: String::new(),
+                command: String::new(),
+                minutes: 0.0,
+                updates: 0,
+                env_steps: 0,
+                cpu: String::new(),
+                reproducible: String::new(),
+                notes: String::new(),
+                seeds: Vec::new(),
+            },
+            config_diff: Vec::new(),
+            records: records
+                .into_iter()
+                .enumerate()
+                .map(|(i, r)| (format!("{i}.txt"), r))
+                .collect(),
+            seeds,
+        }
+    }
+
+    #[test]
+    fn the_recipe_table_gives_each_world_s_mean_and_range_over_the_seeds_of_one_test() {
+        let mut other_test = record("crowdnav-plus", 0.1);
+        other_test.summary.seed = 2000;
+        let seeds = vec![
+            vec![record("crowdnav-plus", 0.8)],
+            vec![
+                other_test,
+                record("crowdnav-plus", 0.7),
+                record("crowdnav", 0.5),
+            ],
+            vec![record("crowdnav-plus", 0.9)],
+        ];
+        let models = [
+            model("a", vec![record("crowdnav-plus", 0.8)], seeds),
+            model(
+                "b",
+                vec![record("crowdnav", 0.25)],
+                vec![vec![record("crowdnav", 0.25)]],
+            ),
+        ];
+        assert_eq!(
+            recipe_table(&models, "m"),
+            "| recipe (its shipped model) | crowdnav | crowdnav-plus |\n|---|---|---|\n\
+             | [`a`](m/README.md#a) | | 80.0 (70.0–90.0) / 0.0 (3 seeds) |\n\
+             | [`b`](m/README.md#b) | 25.0 / 0.0 (1 seed) | |\n"
+        );
     }
 
     #[test]

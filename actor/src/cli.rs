@@ -105,8 +105,9 @@ pub enum Command {
     /// Draw one episode top-down: a PNG, or an animated GIF.
     Render(RenderArgs),
     /// Write the tables made from the shipped models' cards (model.toml), policy files and
-    /// evaluation records: models/README.md's table and cards, and RESULTS.md's first table
-    /// (every model and baseline record in every protocol). Without --write, print them.
+    /// evaluation records: models/README.md's table and cards, and RESULTS.md's first two
+    /// tables (every model and baseline record in every protocol; each model's recipe over the
+    /// training seeds its card's `seeds` lists). Without --write, print them.
     Models(ModelsArgs),
     /// Measure env steps/s and laser scans/s on one core.
     BenchSim(BenchSimArgs),
@@ -204,7 +205,7 @@ pub struct ModelsArgs {
     /// The baselines' records.
     #[arg(long, default_value = "docs/results/records")]
     pub baselines: PathBuf,
-    /// The results page whose first table is written.
+    /// The results page whose first two tables are written.
     #[arg(long, default_value = "RESULTS.md")]
     pub results: PathBuf,
     /// Replace the generated parts of DIR/README.md and RESULTS instead of printing them.

@@ -162,9 +162,14 @@ fn models(args: ModelsArgs) -> Result<()> {
             card::readme_section(&models),
         ),
         (
-            args.results,
+            args.results.clone(),
             card::RESULTS_TABLE,
             card::results_table(&rows),
+        ),
+        (
+            args.results,
+            card::RECIPES_TABLE,
+            card::recipe_table(&models, &args.dir.display().to_string()),
         ),
     ];
     for (file, markers, body) in parts {

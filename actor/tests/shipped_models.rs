@@ -2,7 +2,7 @@
 //! records exactly: the same outcome in each. A change that alters a shipped model's
 //! behaviour (the simulator, the observation, the policy loading) fails here; the fix is to
 //! re-evaluate (`actor eval --record`, the command at the top of each record) and to say so in
-//! the model's card. models/README.md's table and RESULTS.md's first one must be what the
+//! the model's card. models/README.md's table and RESULTS.md's first two must be what the
 //! cards and records say.
 
 use std::path::{Path, PathBuf};
@@ -62,6 +62,11 @@ fn models_readme_and_results_tables_are_what_the_cards_and_records_say() {
         &root.join("RESULTS.md"),
         card::RESULTS_TABLE,
         &card::results_table(&rows),
+    );
+    assert_generated(
+        &root.join("RESULTS.md"),
+        card::RECIPES_TABLE,
+        &card::recipe_table(&models, "models"),
     );
 }
 

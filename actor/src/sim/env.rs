@@ -2,8 +2,8 @@
 //! one control step at a time. An episode is a pure function of its seed and the commands.
 //!
 //! A step: the robot and the pedestrians advance together in `pedestrians.substeps` sub-steps
-//! (collisions and arrival are checked after each), the laser scans, the observation shifts in the new
-//! scan, and the reward and the episode's statistics are updated. Nothing is allocated per step.
+//! (collisions and arrival are checked after each), the laser scans, the observation stacks the
+//! new scan over older ones (`laser.frame_interval` steps apart), and the reward and the episode's statistics are updated. Nothing is allocated per step.
 //!
 //! An environment holds one world (a scenario with its crowd, visibility and limits), or with
 //! `[mix]` several, and lays each episode in one of them, drawn by weight from the episode's
@@ -123,6 +123,52 @@ impl World {
     }
 }
 
+/// The scans of the last `(FRAMES - 1) * interval + 1` control steps, from which an
+/// observation stacks every `interval`-th (`laser.frame_interval`), the newest last.
+#[derive(Debug, Clone)]
+struct ScanHistory {
+    scans: Vec<[u16; MAX_BEAMS]>,
+    ids: Vec<u64>,
+    /// The slot of the newest scan.
+    newest: usize,
+    interval: usize,
+}
+
+impl ScanHistory {
+    fn new(interval: usize) -> Self {
+        let len = (FRAMES - 1) * interval + 1;
+        Self {
+            scans: vec![[0; MAX_BEAMS]; len],
+            ids: vec![0; len],
+            newest: 0,
+            interval,
+        }
+    }
+
+    /// Takes `observation`'s newest frame as the newest scan; at an episode's start (`fill`)
+    /// as every step's, so that the first scan fills every frame. Then writes the older
+    /// frames from the history.
+    fn push(&mut self, observation: &mut Observation, fill: bool) {
+        let scan = observation.scans[FRAMES - 1];
+        let id = observation.scan_ids[FRAMES - 1];
+        if fill {
+            self.scans.fill(scan);
+            self.ids.fill(id);
+        } else {
+            self.newest = (self.newest + 1) % self.scans.len();
+            self.scans[self.newest] = scan;
+            self.ids[self.newest] = id;
+        }
+        let len = self.scans.len();
+        for f in 0..FRAMES - 1 {
+            let back = (FRAMES - 1 - f) * self.interval;
+            let slot = (self.newest + len - back) % len;
+            observation.scans[f] = self.scans[slot];
+            observation.scan_ids[f] = self.ids[slot];
+        }
+    }
+}
+
 /// Mixed into an episode's seed for the generator that draws its world and crowd size.
 const WORLD_STREAM: u64 = 0x776f_726c_645f_6d69;
 
@@ -142,6 +188,7 @@ pub struct Env {
     rng: Rng,
     seed: u64,
     observation: Observation,
+    history: ScanHistory,
     scan: [f32; MAX_BEAMS],
     discs: Vec<Disc>,
     near: Vec<u32>,
@@ -180,6 +227,7 @@ impl Env {
                 scan_ids: [0; FRAMES],
                 state: [0.0; STATE_DIM],
             },
+            history: ScanHistory::new(config.laser.frame_interval),
             scan: [0.0; MAX_BEAMS],
             discs: Vec::with_capacity(pedestrians + 1),
             near: Vec::new(),
@@ -231,12 +279,7 @@ impl Env {
         self.summary =
             EpisodeSummary::start(self.min_gap(), self.crowd().len() as u32, self.distance);
         self.scan_into_newest_frame();
-        let newest = self.observation.scans[FRAMES - 1];
-        let id = self.observation.scan_ids[FRAMES - 1];
-        for f in 0..FRAMES - 1 {
-            self.observation.scans[f] = newest;
-            self.observation.scan_ids[f] = id;
-        }
+        self.history.push(&mut self.observation, true);
         self.write_state();
         &self.observation
     }
@@ -325,9 +368,8 @@ impl Env {
         );
         s.outcome = outcome;
 
-        self.observation.scans.copy_within(1.., 0);
-        self.observation.scan_ids.copy_within(1.., 0);
         self.scan_into_newest_frame();
+        self.history.push(&mut self.observation, false);
         self.write_state();
         StepResult { reward: r, outcome }
     }
@@ -763,5 +805,33 @@ mod tests {
         assert_ne!(second.scan_ids[2], first.scan_ids[2]);
         // Goal straight ahead-ish, distance normalised by the laser range.
         assert!(second.state[0] > 1.0 && second.state[1] > 0.9);
+    }
+
+    #[test]
+    fn the_observation_stacks_scans_frame_interval_steps_apart() {
+        let config = Config::from_toml("[laser]\nframe_interval = 2\n", "t").unwrap();
+        let mut env = Env::new(&config);
+        let mut newest = vec![*env.reset(4)];
+        for t in 1..=6usize {
+            env.step(Command {
+                vx: 0.5,
+                vy: 0.0,
+                omega: 0.0,
+            });
+            let observation = *env.observation();
+            newest.push(observation);
+            for f in 0..FRAMES {
+                // Frame f is step t - (FRAMES - 1 - f) * 2's scan, the first before step 0.
+                let at = t.saturating_sub((FRAMES - 1 - f) * 2);
+                let scan = newest[at];
+                assert_eq!(
+                    observation.scan_ids[f],
+                    scan.scan_ids[FRAMES - 1],
+                    "t {t} f {f}"
+                );
+                assert_eq!(observation.scans[f], scan.scans[FRAMES - 1], "t {t} f {f}");
+            }
+        }
+        assert_ne!(newest[6].scans[0], newest[6].scans[2], "the robot moved");
     }
 }

@@ -78,6 +78,9 @@ pub struct LaserConfig {
     pub noise_std: f64,
     /// Probability that a beam returns nothing.
     pub dropout: f64,
+    /// Control steps between the scans stacked into an observation: its frames are the scans
+    /// of steps t, t − k, t − 2k (1: the last three).
+    pub frame_interval: usize,
 }
 
 impl LaserConfig {
@@ -115,8 +118,17 @@ impl LaserConfig {
             (0.0..1.0).contains(&self.dropout),
             "must be in [0, 1)",
         );
+        c.require(
+            "frame_interval",
+            (1..=MAX_FRAME_INTERVAL).contains(&self.frame_interval),
+            &format!("must be in [1, {MAX_FRAME_INTERVAL}] control steps"),
+        );
     }
 }
+
+/// The largest `laser.frame_interval`: the oldest stacked scan is at most 5 s old at 0.25 s
+/// steps.
+pub const MAX_FRAME_INTERVAL: usize = 10;
 
 /// `[reward]`: the reward function.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
