@@ -3,7 +3,8 @@
 //!
 //! A step: the robot and the pedestrians advance together in `pedestrians.substeps` sub-steps
 //! (collisions and arrival are checked after each), the laser scans, the observation stacks the
-//! new scan over older ones (`laser.frame_interval` steps apart), and the reward and the episode's statistics are updated. Nothing is allocated per step.
+//! new scan over older ones (`laser.frame_interval` steps apart), and the reward and the
+//! episode's statistics are updated. Nothing is allocated per step.
 //!
 //! An environment holds one world (a scenario with its crowd, visibility and limits), or with
 //! `[mix]` several, and lays each episode in one of them, drawn by weight from the episode's
@@ -145,20 +146,24 @@ impl ScanHistory {
         }
     }
 
-    /// Takes `observation`'s newest frame as the newest scan; at an episode's start (`fill`)
-    /// as every step's, so that the first scan fills every frame. Then writes the older
-    /// frames from the history.
-    fn push(&mut self, observation: &mut Observation, fill: bool) {
-        let scan = observation.scans[FRAMES - 1];
-        let id = observation.scan_ids[FRAMES - 1];
-        if fill {
-            self.scans.fill(scan);
-            self.ids.fill(id);
-        } else {
-            self.newest = (self.newest + 1) % self.scans.len();
-            self.scans[self.newest] = scan;
-            self.ids[self.newest] = id;
-        }
+    /// At an episode's start: `observation`'s newest frame becomes every step's scan, so that
+    /// the first scan fills every frame.
+    fn start(&mut self, observation: &mut Observation) {
+        self.scans.fill(observation.scans[FRAMES - 1]);
+        self.ids.fill(observation.scan_ids[FRAMES - 1]);
+        self.stack_into(observation);
+    }
+
+    /// After a step: keeps `observation`'s newest frame as the newest scan.
+    fn push(&mut self, observation: &mut Observation) {
+        self.newest = (self.newest + 1) % self.scans.len();
+        self.scans[self.newest] = observation.scans[FRAMES - 1];
+        self.ids[self.newest] = observation.scan_ids[FRAMES - 1];
+        self.stack_into(observation);
+    }
+
+    /// Writes `observation`'s older frames from the history.
+    fn stack_into(&self, observation: &mut Observation) {
         let len = self.scans.len();
         for f in 0..FRAMES - 1 {
             let back = (FRAMES - 1 - f) * self.interval;
@@ -279,7 +284,7 @@ impl Env {
         self.summary =
             EpisodeSummary::start(self.min_gap(), self.crowd().len() as u32, self.distance);
         self.scan_into_newest_frame();
-        self.history.push(&mut self.observation, true);
+        self.history.start(&mut self.observation);
         self.write_state();
         &self.observation
     }
@@ -369,7 +374,7 @@ impl Env {
         s.outcome = outcome;
 
         self.scan_into_newest_frame();
-        self.history.push(&mut self.observation, false);
+        self.history.push(&mut self.observation);
         self.write_state();
         StepResult { reward: r, outcome }
     }
