@@ -296,6 +296,12 @@ pub fn readme_section(models: &[ShippedModel]) -> String {
             let command = record.command.as_str();
             let _ = writeln!(out, "- `{file}`: `{command}`");
         }
+        if model.config_diff.is_empty() {
+            out.push_str(
+                "\nIts training configuration is today's defaults (deploy/configs/default.toml).\n",
+            );
+            continue;
+        }
         out.push_str(
             "\nIts training configuration, where it differs from today's defaults:\n\n```toml\n",
         );
@@ -587,6 +593,17 @@ mod tests {
              | [`a`](m/README.md#a) | | 80.0 (70.0–90.0) / 0.0 (3 seeds) |\n\
              | [`b`](m/README.md#b) | 25.0 / 0.0 (1 seed) | |\n"
         );
+    }
+
+    #[test]
+    fn a_model_trained_with_the_defaults_says_so_instead_of_an_empty_diff() {
+        let mut changed = model("b", vec![record("-", 0.9)], Vec::new());
+        changed.config_diff = vec!["run.seed = 2".to_string()];
+        let section = readme_section(&[model("a", vec![record("-", 0.9)], Vec::new()), changed]);
+        let (a, b) = section.split_at(section.find("### b").expect("b's section"));
+        assert!(a.contains("Its training configuration is today's defaults"));
+        assert!(!a.contains("```toml"));
+        assert!(b.contains("```toml\nrun.seed = 2\n```"));
     }
 
     #[test]
